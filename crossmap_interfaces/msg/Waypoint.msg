@@ -1,0 +1,6 @@
+# A waypoint command: the next node to drive to along an edge from the current node.
+
+std_msgs/Header header             # frame_id is the map frame
+string node_id                     # target node; must be adjacent to the robot's node
+geometry_msgs/Point position       # [m] target position in the map frame, when known
+string goal_id                     # instruction/goal this waypoint belongs to (may be empty)

@@ -1,0 +1,14 @@
+"""`crossmap bench`: not built yet (see the open issues)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("bench", help="(bench: not available yet)")
+    parser.set_defaults(func=_unavailable)
+
+
+def _unavailable(args: argparse.Namespace) -> int:
+    raise NotImplementedError("crossmap bench is not implemented yet")

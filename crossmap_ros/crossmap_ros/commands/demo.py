@@ -1,0 +1,14 @@
+"""`crossmap demo`: not built yet (see the open issues)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("demo", help="(demo: not available yet)")
+    parser.set_defaults(func=_unavailable)
+
+
+def _unavailable(args: argparse.Namespace) -> int:
+    raise NotImplementedError("crossmap demo is not implemented yet")

@@ -1,0 +1,14 @@
+"""`crossmap train`: not built yet (see the open issues)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("train", help="(train: not available yet)")
+    parser.set_defaults(func=_unavailable)
+
+
+def _unavailable(args: argparse.Namespace) -> int:
+    raise NotImplementedError("crossmap train is not implemented yet")
