@@ -1,0 +1,34 @@
+"""ament_python package: nodes install to lib/crossmap_ros so `ros2 run crossmap_ros <node>` works."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "crossmap_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="crossmap_ros developers",
+    maintainer_email="crossmap@example.org",
+    description="CrossMap Transformer instruction-following navigation for ROS 2.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "crossmap = crossmap_ros.cli:main",
+            "map_server = crossmap_ros.nodes.map_server:main",
+            "navigator = crossmap_ros.nodes.navigator:main",
+            "speaker = crossmap_ros.nodes.speaker:main",
+            "bringup = crossmap_ros.nodes.bringup:main",
+        ],
+    },
+)
