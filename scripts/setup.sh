@@ -19,6 +19,21 @@ if ! "$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else 1)'; t
   log "Python 3.10+ is required (found $("$PY" --version 2>&1))"; exit 1
 fi
 
+# Building the interfaces needs cmake and a C/C++ compiler; install them on Debian when missing.
+missing=()
+for tool in cmake cc c++; do command -v "$tool" >/dev/null || missing+=("$tool"); done
+if (( ${#missing[@]} )); then
+  if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
+    log "installing build tools (missing: ${missing[*]})"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq cmake g++ >/dev/null
+  else
+    log "missing build tools: ${missing[*]}; install cmake and g++ (Debian: apt-get install cmake g++)"
+    exit 1
+  fi
+fi
+"$PY" -c 'import venv, ensurepip' 2>/dev/null || {
+  log "$PY lacks venv/ensurepip (Debian: apt-get install python3-venv)"; exit 1; }
+
 if [[ ! -x "$VENV/bin/python" ]]; then
   log "creating virtual environment in $VENV"
   "$PY" -m venv "$VENV"

@@ -1,0 +1,69 @@
+"""`colcon build` of the repository as a ROS 2 workspace installs the nodes where `ros2 run` looks."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO_ROOT
+
+NODE_EXECUTABLES = ("map_server", "navigator", "speaker", "bringup", "crossmap")
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Build both packages once with colcon into a temporary workspace and return its install/."""
+    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
+    if colcon is None:
+        pytest.fail("colcon is not installed in the venv; run scripts/setup.sh")
+    workspace = tmp_path_factory.mktemp("colcon_ws")
+    env = dict(os.environ, CMAKE_PREFIX_PATH=sys.prefix, AMENT_PREFIX_PATH=sys.prefix)
+    command = [
+        colcon, "build",
+        "--base-paths", str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_ros"),
+        "--build-base", str(workspace / "build"), "--install-base", str(workspace / "install"),
+        "--cmake-args", "-DBUILD_TESTING=OFF", f"-DPython3_EXECUTABLE={sys.executable}",
+    ]
+    result = subprocess.run(command, cwd=workspace, env=env, capture_output=True, text=True,
+                            timeout=600)
+    assert result.returncode == 0, f"colcon build failed:\n{result.stdout}\n{result.stderr}"
+    return workspace / "install"
+
+
+def test_node_executables_are_installed_for_ros2_run(colcon_install: Path) -> None:
+    lib_dir = colcon_install / "crossmap_ros" / "lib" / "crossmap_ros"
+    for name in NODE_EXECUTABLES:
+        executable = lib_dir / name
+        assert executable.is_file(), f"{executable} missing; found {sorted(os.listdir(lib_dir))}"
+        assert os.access(executable, os.X_OK), f"{executable} is not executable"
+
+
+def test_share_files_and_ament_index_are_installed(colcon_install: Path) -> None:
+    share = colcon_install / "crossmap_ros" / "share"
+    assert (share / "crossmap_ros" / "package.xml").is_file()
+    assert (share / "ament_index" / "resource_index" / "packages" / "crossmap_ros").is_file()
+    interfaces_share = colcon_install / "crossmap_interfaces" / "share" / "crossmap_interfaces"
+    assert (interfaces_share / "action" / "FollowInstruction.action").is_file()
+
+
+def test_installed_console_script_runs_from_the_install_tree(colcon_install: Path) -> None:
+    """The installed `crossmap` imports the package copy in install/, not the source tree."""
+    pure = Path(sysconfig.get_paths()["purelib"]).relative_to(sys.prefix)
+    site = colcon_install / "crossmap_ros" / pure
+    env = dict(os.environ, PYTHONPATH=str(site))
+    executable = colcon_install / "crossmap_ros" / "lib" / "crossmap_ros" / "crossmap"
+    probe = subprocess.run(
+        [sys.executable, "-c", "import crossmap_ros; print(crossmap_ros.__file__)"],
+        env=env, capture_output=True, text=True, cwd="/", check=True,
+    )
+    assert str(site) in probe.stdout, probe.stdout
+    result = subprocess.run([str(executable), "--version"], env=env, capture_output=True,
+                            text=True, cwd="/", timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("crossmap "), result.stdout
