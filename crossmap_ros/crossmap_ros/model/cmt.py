@@ -1,0 +1,290 @@
+"""CrossMap Transformer (CMT): language encoder, visual encoder and causal action decoder.
+
+Interface (stable; changes are listed at the end of this docstring). B batch, T steps, C padded
+candidate edges, F view feature size, L = 42 tokens, D = config.hidden.
+
+    NavBatch(input_ids (B,L) long, attention_mask (B,L) bool, views (B,T,36,F),
+             view_angles (B,T,36,4), cand_feats (B,T,C,F), cand_angles (B,T,C,5),
+             cand_mask (B,T,C) bool, action_inputs (B,T,F+5), step_mask (B,T) bool)
+    model = CrossMapTransformer(config, pretrained_words=None)
+    model(batch, mask_actions=None) -> NavOutput(logits (B,T,1+C), o_a (B,T,D), mask_logits)
+    model.masked_path_loss(batch, targets (B,T), mask_prob=0.15, generator=None) -> scalar
+    model.encode_text(input_ids, attention_mask) -> TextMemory
+    model.step(text, views (B,36,F), view_angles (B,36,4), cand_feats (B,C,F),
+               cand_angles (B,C,5), cand_mask (B,C), action_input (B,F+5), cache=None)
+        -> (logits (B,1+C), o_a (B,D), ActionCache)
+
+Logits: index 0 = STOP, 1 + j = candidate j; padded candidates are -inf. `step_mask` must be a
+prefix (steps 0..len-1 valid); the encoders only run on valid steps, and outputs at padded steps
+are not meaningful (targets there must be -100). action_inputs[:, t] is the token of the action
+taken at step t-1 (view feature toward the traversed edge ++ [cos th, sin th, cos ph, sin ph,
+rho] relative to the heading at step t-1); action_inputs[:, 0] is zeros (start).
+
+Cross-modal path masking (pre-training), precisely: the action token at position m >= 1 is the
+ground-truth action a(m-1) = targets[:, m-1] taken at step m-1. Masking replaces that token's
+projected feature by a learned [MASK] vector (the position embedding stays). The output h_a(m)
+at the masked position sees, through the causal mask, the earlier actions a(0..m-2), [MASK], and
+the language/visual context of step m (the node reached by the masked action). It predicts a(m-1)
+by dot product against STOP and the candidates of step m-1 (cand_feats[:, m-1]), i.e.
+mask_logits[:, m] = scores of h_a(m) over step m-1's 1+C options, target targets[:, m-1].
+Eligible positions m: 1 <= m, step m valid and targets[:, m-1] a candidate (>= 1). Each eligible
+position is masked with probability mask_prob, and at least one per episode that has any.
+
+Environment dropout (Table 1, 0.4): one feature-channel mask per episode, shared by all views,
+candidates and action tokens of that episode (as in EnvDrop: the same "environment" is seen
+differently); in `step` the mask is drawn in `encode_text` and kept in TextMemory.
+
+Changes: none since the first version.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .config import CMTConfig
+from .language import SubwordEmbedding
+from .layers import CrossModalBlock, KeyValue, SelfBlock, causal_mask, key_mask
+
+NUM_VIEWS = 36
+VIEW_ANGLE_DIM = 4  # cos th, sin th, cos ph, sin ph
+EDGE_ANGLE_DIM = 5  # ... ++ rho (edge length)
+
+
+@dataclass
+class NavBatch:
+    """A teacher-forced batch of B episodes of up to T steps (see module docstring)."""
+
+    input_ids: torch.Tensor
+    attention_mask: torch.Tensor
+    views: torch.Tensor
+    view_angles: torch.Tensor
+    cand_feats: torch.Tensor
+    cand_angles: torch.Tensor
+    cand_mask: torch.Tensor
+    action_inputs: torch.Tensor
+    step_mask: torch.Tensor
+
+    def to(self, device: torch.device | str) -> NavBatch:
+        return NavBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+
+
+@dataclass
+class NavOutput:
+    logits: torch.Tensor  # (B, T, 1+C)
+    o_a: torch.Tensor  # (B, T, D) first action-decoder layer output (the speaker's input)
+    mask_logits: torch.Tensor | None  # (B, T, 1+C) over step t-1's options; None unless masking
+
+
+@dataclass
+class TextMemory:
+    """Instruction states after the first (view-independent) self-attention, reused every step."""
+
+    states: torch.Tensor  # (B, L, D)
+    mask: torch.Tensor  # (B, L) bool
+    env_mask: torch.Tensor | None  # (B, F) environment-dropout scale, None in eval
+
+    def select(self, index: torch.Tensor) -> TextMemory:
+        """Rows `index` (e.g. the episodes still running)."""
+        env = None if self.env_mask is None else self.env_mask[index]
+        return TextMemory(self.states[index], self.mask[index], env)
+
+
+@dataclass
+class ActionCache:
+    """Keys/values of both action-decoder layers for steps 0..length-1."""
+
+    layers: list[KeyValue]
+
+    @property
+    def length(self) -> int:
+        return self.layers[0][0].shape[2]
+
+    def select(self, index: torch.Tensor) -> ActionCache:
+        return ActionCache([(k[index], v[index]) for k, v in self.layers])
+
+
+def _shift(x: torch.Tensor) -> torch.Tensor:
+    """x[:, t-1] at position t along the step axis (zeros at t = 0)."""
+    return torch.cat([torch.zeros_like(x[:, :1]), x[:, :-1]], dim=1)
+
+
+class CrossMapTransformer(nn.Module):
+    """The CMT of Magassouba, Sugiura and Kawai; see the module docstring for the contract."""
+
+    def __init__(self, config: CMTConfig, pretrained_words: bool | None = None) -> None:
+        """`pretrained_words` overrides config.pretrained_words (False when loading weights)."""
+        super().__init__()
+        self.config = c = config
+        d = c.hidden
+        use_minilm = c.pretrained_words if pretrained_words is None else pretrained_words
+        self.words = SubwordEmbedding(
+            c.vocab_size, c.word_dim, d, c.max_tokens, c.dropout, use_minilm, c.freeze_words
+        )
+        self.view_in = nn.Linear(c.view_dim + VIEW_ANGLE_DIM, d)
+        self.view_cls = nn.Parameter(torch.zeros(d))
+        self.lang_layers = nn.ModuleList(
+            CrossModalBlock(d, c.heads, c.ff_dim, c.dropout) for _ in range(c.layers)
+        )
+        self.vis_layers = nn.ModuleList(
+            CrossModalBlock(d, c.heads, c.ff_dim, c.dropout) for _ in range(c.layers)
+        )
+        self.lang_ln = nn.LayerNorm(d)
+        self.vis_ln = nn.LayerNorm(d)
+
+        self.action_in = nn.Linear(c.view_dim + EDGE_ANGLE_DIM, d)
+        self.action_pos = nn.Embedding(c.max_actions, d)
+        self.mask_token = nn.Parameter(torch.zeros(d))
+        self.action_layer1 = SelfBlock(d, c.heads, c.ff_dim, c.dropout)
+        self.fuse = nn.Linear(3 * d, d)
+        self.action_layer2 = SelfBlock(d, c.heads, c.ff_dim, c.dropout)
+        self.action_ln = nn.LayerNorm(d)
+        self.cand_in = nn.Linear(c.view_dim + EDGE_ANGLE_DIM, d)
+        self.stop = nn.Parameter(torch.zeros(d))
+        self.drop = nn.Dropout(c.dropout)
+        for p in (self.view_cls, self.mask_token, self.stop):
+            nn.init.normal_(p, std=0.02)
+
+    # ----- encoders -------------------------------------------------------------------------
+    def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> TextMemory:
+        """Embed the instruction and run layer 1's self-attention (it does not see the views)."""
+        mask = attention_mask.bool()
+        states = self.lang_layers[0].self_attend(self.words(input_ids), key_mask(mask))
+        env = None
+        if self.training and self.config.env_dropout > 0:
+            keep = 1.0 - self.config.env_dropout
+            shape = (input_ids.shape[0], self.config.view_dim)
+            env = torch.bernoulli(torch.full(shape, keep, device=states.device)) / keep
+        return TextMemory(states, mask, env)
+
+    def _encode_step(
+        self, text: TextMemory, views: torch.Tensor, view_angles: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """N step contexts -> (h_l0, h_v0), each (N, D): co-attention between words and views."""
+        n = views.shape[0]
+        v = self.view_in(torch.cat([views, view_angles], dim=-1))
+        v = self.drop(torch.cat([self.view_cls.expand(n, 1, -1), v], dim=1))
+        tmask = key_mask(text.mask)
+        lang = text.states
+        for i, (lang_layer, vis_layer) in enumerate(zip(self.lang_layers, self.vis_layers)):
+            if i > 0:
+                lang = lang_layer.self_attend(lang, tmask)
+            v = vis_layer.self_attend(v, None)
+            lang, v = lang_layer.cross_attend(lang, v, None), vis_layer.cross_attend(v, lang, tmask)
+        return self.lang_ln(lang[:, 0]), self.vis_ln(v[:, 0])
+
+    def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
+        """Scale the first F channels of x (..., F[+k]) by the episode's env mask (B, F)."""
+        if env is None:
+            return x
+        f = self.config.view_dim
+        env = env.view(env.shape[0], *([1] * (x.dim() - 2)), f)
+        return torch.cat([x[..., :f] * env, x[..., f:]], dim=-1)
+
+    # ----- action decoder -------------------------------------------------------------------
+    def _score(
+        self, h: torch.Tensor, cand_feats: torch.Tensor, cand_angles: torch.Tensor,
+        cand_mask: torch.Tensor,
+    ) -> torch.Tensor:
+        """h (..., D) dot [STOP, candidates] (..., 1+C, D), scaled; padded candidates -inf."""
+        cands = self.cand_in(torch.cat([cand_feats, cand_angles], dim=-1))
+        keys = torch.cat([self.stop.expand(*cands.shape[:-2], 1, -1), cands], dim=-2)
+        logits = (keys @ h.unsqueeze(-1)).squeeze(-1) / math.sqrt(h.shape[-1])
+        valid = torch.cat([torch.ones_like(cand_mask[..., :1]), cand_mask.bool()], dim=-1)
+        return logits.masked_fill(~valid, float("-inf"))
+
+    def _action_tokens(
+        self, action_inputs: torch.Tensor, start: int, mask_actions: torch.Tensor | None
+    ) -> torch.Tensor:
+        x = self.action_in(action_inputs)
+        if mask_actions is not None:
+            x = torch.where(mask_actions.unsqueeze(-1), self.mask_token.to(x.dtype), x)
+        pos = torch.arange(start, start + x.shape[1], device=x.device)
+        return self.drop(x + self.action_pos(pos))
+
+    def forward(self, batch: NavBatch, mask_actions: torch.Tensor | None = None) -> NavOutput:
+        """Teacher-forced: all T steps at once, encoders on the valid B*T step contexts."""
+        b, t = batch.step_mask.shape
+        if t > self.config.max_actions:
+            raise ValueError(f"{t} steps exceed config.max_actions={self.config.max_actions}")
+        text = self.encode_text(batch.input_ids, batch.attention_mask)
+        views = self._env_drop(batch.views, text.env_mask)
+        cand_feats = self._env_drop(batch.cand_feats, text.env_mask)
+        actions = self._env_drop(batch.action_inputs, text.env_mask)
+
+        bi, ti = batch.step_mask.bool().nonzero(as_tuple=True)
+        h_l, h_v = self._encode_step(text.select(bi), views[bi, ti], batch.view_angles[bi, ti])
+        context = h_l.new_zeros(b, t, 2 * self.config.hidden)
+        context[bi, ti] = torch.cat([h_l, h_v], dim=-1)
+
+        causal = causal_mask(t, views.device)
+        x = self._action_tokens(actions, 0, mask_actions)
+        o_a, _ = self.action_layer1(x, mask=causal)
+        y, _ = self.action_layer2(self.fuse(torch.cat([o_a, context], dim=-1)), mask=causal)
+        h_a = self.action_ln(y)
+        logits = self._score(h_a, cand_feats, batch.cand_angles, batch.cand_mask)
+        mask_logits = None
+        if mask_actions is not None:  # position m scores the options of step m-1
+            mask_logits = self._score(
+                h_a, _shift(cand_feats), _shift(batch.cand_angles), _shift(batch.cand_mask)
+            )
+        return NavOutput(logits, o_a, mask_logits)
+
+    def sample_path_mask(
+        self, batch: NavBatch, targets: torch.Tensor, mask_prob: float,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """(B, T) bool positions to mask (see module docstring for eligibility)."""
+        b, t = targets.shape
+        eligible = torch.zeros_like(batch.step_mask, dtype=torch.bool)
+        eligible[:, 1:] = batch.step_mask[:, 1:].bool() & (targets[:, :-1] >= 1)
+        r = torch.rand(b, t, generator=generator, device=generator.device if generator else None)
+        r = r.to(targets.device).masked_fill(~eligible, 2.0)
+        mask = r < mask_prob
+        forced = F.one_hot(r.argmin(dim=1), t).bool() & eligible.any(dim=1, keepdim=True)
+        return mask | forced
+
+    def masked_path_loss(
+        self, batch: NavBatch, targets: torch.Tensor, mask_prob: float = 0.15,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Cross-entropy of the masked ground-truth actions (mean over masked positions)."""
+        mask = self.sample_path_mask(batch, targets, mask_prob, generator)
+        out = self(batch, mask_actions=mask)
+        assert out.mask_logits is not None
+        prev_targets = torch.cat([torch.full_like(targets[:, :1], -100), targets[:, :-1]], dim=1)
+        labels = prev_targets.masked_fill(~mask, -100)
+        if not mask.any():  # no episode with >= 2 steps: zero loss that keeps the graph
+            return out.mask_logits.nan_to_num(0.0, 0.0, 0.0).sum() * 0.0
+        return F.cross_entropy(out.mask_logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
+
+    # ----- step-by-step rollout -------------------------------------------------------------
+    def step(
+        self,
+        text: TextMemory,
+        views: torch.Tensor,
+        view_angles: torch.Tensor,
+        cand_feats: torch.Tensor,
+        cand_angles: torch.Tensor,
+        cand_mask: torch.Tensor,
+        action_input: torch.Tensor,
+        cache: ActionCache | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, ActionCache]:
+        """One step for B episodes; the action decoder reuses the cached keys/values."""
+        t = 0 if cache is None else cache.length
+        if t >= self.config.max_actions:
+            raise ValueError(f"step {t} exceeds config.max_actions={self.config.max_actions}")
+        views = self._env_drop(views, text.env_mask)
+        cand_feats = self._env_drop(cand_feats, text.env_mask)
+        action_input = self._env_drop(action_input, text.env_mask)
+        h_l, h_v = self._encode_step(text, views, view_angles)
+        x = self._action_tokens(action_input.unsqueeze(1), t, None)
+        o_a, kv1 = self.action_layer1(x, past=None if cache is None else cache.layers[0])
+        y = self.fuse(torch.cat([o_a[:, 0], h_l, h_v], dim=-1)).unsqueeze(1)
+        y, kv2 = self.action_layer2(y, past=None if cache is None else cache.layers[1])
+        logits = self._score(self.action_ln(y[:, 0]), cand_feats, cand_angles, cand_mask)
+        return logits, o_a[:, 0], ActionCache([kv1, kv2])

@@ -1,0 +1,157 @@
+"""Model configurations as dataclasses, with paper and CPU presets and a validated JSON round-trip.
+
+Every model is built from exactly one config object, and checkpoints store it as JSON, so a
+config must survive `from_dict(to_dict())` unchanged and reject anything it does not understand.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+MINILM_VOCAB_SIZE = 30522
+MINILM_DIM = 384
+MAX_TOKENS = 42  # 40 subwords + CLS + SEP(EOS)
+
+T = TypeVar("T", bound="_JsonConfig")
+
+
+class _JsonConfig:
+    """to_dict/from_dict shared by all configs; from_dict names unknown and missing fields."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_dict(cls: type[T], data: dict[str, Any]) -> T:
+        if not isinstance(data, dict):
+            raise ValueError(f"{cls.__name__}: expected a JSON object, got {type(data).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        required = {
+            f.name
+            for f in dataclasses.fields(cls)  # type: ignore[arg-type]
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        }
+        unknown = sorted(set(data) - names)
+        missing = sorted(required - set(data))
+        if unknown:
+            raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}")
+        if missing:
+            raise ValueError(f"{cls.__name__}: missing field(s) {missing}")
+        return cls(**data)
+
+
+def _check_heads(name: str, hidden: int, heads: int) -> None:
+    if hidden <= 0 or heads <= 0 or hidden % heads:
+        raise ValueError(f"{name}: hidden ({hidden}) must be a positive multiple of heads ({heads})")
+
+
+@dataclass
+class CMTConfig(_JsonConfig):
+    """CrossMap Transformer hyper-parameters (Table 1 of the paper for `paper()`)."""
+
+    view_dim: int  # F: per-view feature size (semantic ++ low-level features)
+    hidden: int = 384
+    heads: int = 12
+    ff_dim: int = 1534  # "1534" as printed in Table 1
+    layers: int = 2  # layers of the language and of the visual encoder
+    dropout: float = 0.1
+    env_dropout: float = 0.4  # feature-channel dropout on visual inputs, one mask per episode
+    max_tokens: int = MAX_TOKENS
+    max_actions: int = 20  # action-sequence positions (steps) per episode
+    vocab_size: int = MINILM_VOCAB_SIZE
+    word_dim: int = MINILM_DIM  # subword embedding size; projected to `hidden` when different
+    pretrained_words: bool = True  # initialise subword/position embeddings from MiniLM
+    freeze_words: bool = False
+
+    def __post_init__(self) -> None:
+        _check_heads("CMTConfig", self.hidden, self.heads)
+        if self.view_dim <= 0 or self.layers <= 0 or self.max_actions <= 0:
+            raise ValueError("CMTConfig: view_dim, layers and max_actions must be positive")
+        if not 0.0 <= self.dropout < 1.0 or not 0.0 <= self.env_dropout < 1.0:
+            raise ValueError("CMTConfig: dropout rates must lie in [0, 1)")
+        if self.pretrained_words and (
+            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
+        ):
+            raise ValueError(
+                f"CMTConfig: MiniLM embeddings are {MINILM_VOCAB_SIZE}x{MINILM_DIM}, "
+                f"config asks for {self.vocab_size}x{self.word_dim}"
+            )
+
+    @classmethod
+    def paper(cls, view_dim: int) -> CMTConfig:
+        """Table 1: 2 layers, d=384, 12 heads, ff 1534, dropout 0.1, env dropout 0.4."""
+        return cls(view_dim=view_dim)
+
+    @classmethod
+    def small(cls, view_dim: int) -> CMTConfig:
+        """CPU-sized: d=128, 4 heads, ff 512, frozen MiniLM words projected 384 -> 128."""
+        return cls(view_dim=view_dim, hidden=128, heads=4, ff_dim=512, freeze_words=True)
+
+
+@dataclass
+class Seq2SeqConfig(_JsonConfig):
+    """Seq2Seq LSTM baseline (Anderson et al. 2018) in the panoramic action space."""
+
+    view_dim: int
+    hidden: int = 512
+    dropout: float = 0.5
+    env_dropout: float = 0.4
+    max_tokens: int = MAX_TOKENS
+    max_actions: int = 20
+    vocab_size: int = MINILM_VOCAB_SIZE
+    word_dim: int = MINILM_DIM
+    pretrained_words: bool = True
+    freeze_words: bool = False
+
+    def __post_init__(self) -> None:
+        if self.view_dim <= 0 or self.hidden <= 0 or self.max_actions <= 0:
+            raise ValueError("Seq2SeqConfig: view_dim, hidden and max_actions must be positive")
+        if self.pretrained_words and (
+            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
+        ):
+            raise ValueError("Seq2SeqConfig: MiniLM embeddings need word_dim 384, vocab 30522")
+
+    @classmethod
+    def paper(cls, view_dim: int) -> Seq2SeqConfig:
+        return cls(view_dim=view_dim)
+
+    @classmethod
+    def small(cls, view_dim: int) -> Seq2SeqConfig:
+        return cls(view_dim=view_dim, hidden=256, freeze_words=True)
+
+
+@dataclass
+class SpeakerConfig(_JsonConfig):
+    """CrossMap Speaker: 2-layer transformer over the path's o_a(t) that writes the instruction."""
+
+    action_dim: int  # D of the CMT whose o_a(t) the speaker reads
+    hidden: int = 384
+    heads: int = 12
+    ff_dim: int = 1534
+    layers: int = 2
+    dropout: float = 0.1
+    max_tokens: int = MAX_TOKENS
+    max_actions: int = 20
+    vocab_size: int = MINILM_VOCAB_SIZE
+    word_dim: int = MINILM_DIM
+    pretrained_words: bool = True
+    freeze_words: bool = False
+
+    def __post_init__(self) -> None:
+        _check_heads("SpeakerConfig", self.hidden, self.heads)
+        if self.action_dim <= 0 or self.layers <= 0:
+            raise ValueError("SpeakerConfig: action_dim and layers must be positive")
+        if self.pretrained_words and (
+            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
+        ):
+            raise ValueError("SpeakerConfig: MiniLM embeddings need word_dim 384, vocab 30522")
+
+    @classmethod
+    def paper(cls, action_dim: int = 384) -> SpeakerConfig:
+        return cls(action_dim=action_dim)
+
+    @classmethod
+    def small(cls, action_dim: int = 128) -> SpeakerConfig:
+        return cls(action_dim=action_dim, hidden=128, heads=4, ff_dim=512, freeze_words=True)

@@ -1,0 +1,179 @@
+"""CrossMap Transformer: shapes, masks, KV-cache equivalence, path masking, a tiny overfit."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from crossmap_ros.model.cmt import CrossMapTransformer, NavBatch
+from crossmap_ros.model.config import CMTConfig
+
+torch.set_num_threads(1)
+F_DIM = 12
+
+
+def tiny_config(**kw) -> CMTConfig:
+    base = dict(
+        view_dim=F_DIM, hidden=32, heads=4, ff_dim=64, max_actions=8, vocab_size=120,
+        word_dim=24, pretrained_words=False,
+    )
+    return CMTConfig(**{**base, **kw})
+
+
+def random_batch(
+    b: int = 3, t: int = 5, c: int = 4, lengths=(5, 3, 1), seed: int = 0, vocab: int = 120
+) -> tuple[NavBatch, torch.Tensor]:
+    """A padded random batch and valid targets (0..C, -100 on padded steps)."""
+    g = torch.Generator().manual_seed(seed)
+    n_tok = torch.randint(3, 42, (b,), generator=g)
+    ids = torch.randint(1, vocab, (b, 42), generator=g)
+    amask = torch.arange(42)[None] < n_tok[:, None]
+    ids = ids.masked_fill(~amask, 0)
+    step_mask = torch.arange(t)[None] < torch.tensor(lengths)[:, None]
+    n_cand = torch.randint(1, c + 1, (b, t), generator=g)
+    cand_mask = (torch.arange(c)[None, None] < n_cand[..., None]) & step_mask[..., None]
+    targets = torch.where(
+        step_mask, (torch.rand(b, t, generator=g) * (n_cand + 1)).long().clamp(max=c), -100
+    )
+    last = torch.tensor(lengths) - 1
+    targets[torch.arange(b), last] = 0  # each episode ends with STOP
+    actions = torch.randn(b, t, F_DIM + 5, generator=g)
+    actions[:, 0] = 0
+    batch = NavBatch(
+        input_ids=ids, attention_mask=amask,
+        views=torch.randn(b, t, 36, F_DIM, generator=g),
+        view_angles=torch.randn(b, t, 36, 4, generator=g),
+        cand_feats=torch.randn(b, t, c, F_DIM, generator=g),
+        cand_angles=torch.randn(b, t, c, 5, generator=g),
+        cand_mask=cand_mask, action_inputs=actions, step_mask=step_mask,
+    )
+    return batch, targets
+
+
+def test_shapes_and_candidate_masks() -> None:
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, _ = random_batch()
+    out = model(batch)
+    assert out.logits.shape == (3, 5, 5) and out.o_a.shape == (3, 5, 32)
+    assert out.mask_logits is None
+    valid = batch.step_mask
+    assert torch.isfinite(out.logits[..., 0][valid]).all()
+    padded = ~batch.cand_mask
+    assert torch.isneginf(out.logits[..., 1:][padded]).all()
+    assert torch.isfinite(out.logits[..., 1:][batch.cand_mask]).all()
+    probs = out.logits[valid].softmax(-1)
+    assert (probs[..., 1:][padded[valid]] == 0).all()
+    assert probs.argmax(-1).lt(1 + batch.cand_mask[valid].sum(-1)).all()
+
+
+def test_padding_does_not_change_valid_steps() -> None:
+    """Episode 1 (length 3) alone must give the same outputs as inside the padded batch."""
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, _ = random_batch()
+    full = model(batch).logits[1, :3]
+    one = NavBatch(
+        **{k: v[1:2] if k in ("input_ids", "attention_mask") else v[1:2, :3]
+           for k, v in vars(batch).items()}
+    )
+    torch.testing.assert_close(model(one).logits[0], full, atol=1e-5, rtol=0)
+
+
+def test_step_by_step_equals_teacher_forced() -> None:
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, _ = random_batch(seed=3)
+    with torch.no_grad():
+        full = model(batch)
+        text = model.encode_text(batch.input_ids, batch.attention_mask)
+        cache = None
+        for t in range(batch.step_mask.shape[1]):
+            logits, o_a, cache = model.step(
+                text, batch.views[:, t], batch.view_angles[:, t], batch.cand_feats[:, t],
+                batch.cand_angles[:, t], batch.cand_mask[:, t], batch.action_inputs[:, t], cache,
+            )
+            valid = batch.step_mask[:, t]
+            torch.testing.assert_close(
+                logits[valid].softmax(-1), full.logits[valid, t].softmax(-1), atol=1e-5, rtol=0
+            )
+            torch.testing.assert_close(o_a, full.o_a[:, t], atol=1e-5, rtol=0)
+            assert cache.length == t + 1
+
+
+def test_step_beyond_max_actions_raises() -> None:
+    model = CrossMapTransformer(tiny_config(max_actions=2)).eval()
+    batch, _ = random_batch(t=3, lengths=(3, 3, 3))
+    with pytest.raises(ValueError, match="max_actions"):
+        model(batch)
+
+
+def test_masked_path_loss_definition() -> None:
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, targets = random_batch(seed=5)
+    mask = model.sample_path_mask(batch, targets, 0.5, torch.Generator().manual_seed(0))
+    assert not mask[:, 0].any() and not mask[~batch.step_mask].any()
+    assert (targets[:, :-1][mask[:, 1:]] >= 1).all()
+    out = model(batch, mask_actions=mask)
+    # mask_logits[:, m] ranges over the options of step m-1
+    for b, m in mask.nonzero().tolist():
+        assert torch.isneginf(out.mask_logits[b, m, 1:]).eq(~batch.cand_mask[b, m - 1]).all()
+    # masking position m changes nothing before m (causal)
+    plain = model(batch)
+    first = mask.float().argmax(1)
+    for b in range(3):
+        if mask[b].any():
+            torch.testing.assert_close(
+                out.logits[b, : first[b]], plain.logits[b, : first[b]], atol=1e-5, rtol=0
+            )
+    loss = model.masked_path_loss(batch, targets, 0.5, torch.Generator().manual_seed(0))
+    assert loss.ndim == 0 and torch.isfinite(loss)
+
+
+def test_tiny_overfit_with_env_dropout() -> None:
+    torch.manual_seed(0)
+    model = CrossMapTransformer(tiny_config(dropout=0.0, env_dropout=0.4)).train()
+    batch, targets = random_batch(seed=1)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+
+    def loss_fn() -> torch.Tensor:
+        logits = model(batch).logits
+        nav = torch.nn.functional.cross_entropy(logits.flatten(0, 1), targets.flatten())
+        return nav + model.masked_path_loss(batch, targets, 0.3)
+
+    first = loss_fn().item()
+    for _ in range(60):
+        opt.zero_grad()
+        loss = loss_fn()
+        loss.backward()
+        opt.step()
+    model.eval()
+    with torch.no_grad():
+        final = torch.nn.functional.cross_entropy(
+            model(batch).logits.flatten(0, 1), targets.flatten()
+        ).item()
+    assert final < 0.5 * first, (first, final)
+
+
+def test_frozen_projected_words() -> None:
+    model = CrossMapTransformer(tiny_config(freeze_words=True))
+    assert not model.words.word.weight.requires_grad
+    assert isinstance(model.words.proj, torch.nn.Linear)
+
+
+def test_paper_config_size() -> None:
+    cfg = CMTConfig.paper(2048)
+    assert (cfg.layers, cfg.hidden, cfg.heads, cfg.ff_dim) == (2, 384, 12, 1534)
+    with torch.device("meta"):
+        n = sum(p.numel() for p in CrossMapTransformer(cfg, pretrained_words=False).parameters())
+    assert 26e6 < n < 29e6, n
+
+
+def test_config_round_trip_and_validation() -> None:
+    cfg = CMTConfig.small(64)
+    assert CMTConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown field.*bogus"):
+        CMTConfig.from_dict({**cfg.to_dict(), "bogus": 1})
+    d = cfg.to_dict()
+    del d["view_dim"]
+    with pytest.raises(ValueError, match="missing field.*view_dim"):
+        CMTConfig.from_dict(d)
+    with pytest.raises(ValueError, match="multiple of heads"):
+        CMTConfig(view_dim=8, hidden=30, heads=4)

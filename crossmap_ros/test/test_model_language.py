@@ -1,0 +1,50 @@
+"""MiniLM tokenizer (42 tokens with CLS/SEP, truncation flag, empty input) and embedding loader."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from crossmap_ros.model.language import (
+    InstructionTokenizer,
+    SubwordEmbedding,
+    load_minilm_embeddings,
+)
+
+
+@pytest.fixture(scope="module")
+def tok() -> InstructionTokenizer:
+    return InstructionTokenizer()
+
+
+def test_short_instruction_is_padded(tok: InstructionTokenizer) -> None:
+    enc = tok.encode("Walk out of the bathroom and wait on the stairs.")
+    assert enc.input_ids.shape == (1, 42) and enc.input_ids.dtype == torch.long
+    assert enc.attention_mask.dtype == torch.bool
+    n = enc.num_tokens[0]
+    assert enc.input_ids[0, 0] == tok.cls_id and enc.input_ids[0, n - 1] == tok.sep_id
+    assert (enc.input_ids[0, n:] == tok.pad_id).all() and not enc.attention_mask[0, n:].any()
+    assert enc.truncated == [False]
+    assert tok.decode(enc.input_ids[0]) == "walk out of the bathroom and wait on the stairs."
+
+
+def test_long_instruction_truncates_at_42(tok: InstructionTokenizer) -> None:
+    text = " ".join(["turn left and go down the hallway"] * 10)
+    enc = tok.encode([text, "stop"])
+    assert enc.truncated == [True, False]
+    assert enc.num_tokens[0] == 42
+    assert enc.input_ids[0, 0] == tok.cls_id and enc.input_ids[0, 41] == tok.sep_id
+
+
+@pytest.mark.parametrize("bad", ["", "   \n\t"])
+def test_empty_instruction_raises(tok: InstructionTokenizer, bad: str) -> None:
+    with pytest.raises(ValueError, match="empty"):
+        tok.encode(bad)
+
+
+def test_minilm_embeddings_initialise_and_project() -> None:
+    w = load_minilm_embeddings()
+    assert tuple(w["word"].shape) == (30522, 384)
+    emb = SubwordEmbedding(30522, 384, 128, 42, 0.0, pretrained=True, freeze=True)
+    assert torch.equal(emb.word.weight, w["word"]) and not emb.word.weight.requires_grad
+    assert emb(torch.tensor([[101, 2000, 102]])).shape == (1, 3, 128)
