@@ -104,7 +104,9 @@ fi
 # get_package_share_directory('crossmap_ros') resolves for the editable install too.
 share="$VENV/share/crossmap_ros"
 mkdir -p "$share" "$VENV/share/ament_index/resource_index/packages"
-cp -r "$REPO/crossmap_ros/package.xml" "$REPO/crossmap_ros/config" "$REPO/crossmap_ros/launch" "$share/"
+for item in package.xml config launch; do
+  [[ -e "$REPO/crossmap_ros/$item" ]] && cp -r "$REPO/crossmap_ros/$item" "$share/"
+done
 touch "$VENV/share/ament_index/resource_index/packages/crossmap_ros"
 # ament_index_python needs AMENT_PREFIX_PATH; a .pth line sets it for every venv Python process
 # (console scripts included) unless the caller already set one.
