@@ -1,14 +1,48 @@
-"""`crossmap eval`: not built yet (see the open issues)."""
+"""`crossmap eval`: R2R navigation metrics of a trajectory file (R2R submission format).
+
+Modes are alternatives in one required group (`--trajectories` for now); each mode is a
+`run_*_eval(args)` function, so another mode adds its flag to the group and a dispatch on it.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
+
+from crossmap_ros.eval.nav_metrics import evaluate_trajectories
+from crossmap_ros.eval.trajectories import index_instructions, load_submission
+from crossmap_ros.world.graph import load_scans
+from crossmap_ros.world.r2r import load_r2r
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("eval", help="(eval: not available yet)")
-    parser.set_defaults(func=_unavailable)
+    """Add the `eval` parser."""
+    parser = subparsers.add_parser(
+        "eval", help="navigation metrics (SR, OSR, SPL, nDTW, SDTW, CLS, TL, NE, OE)",
+        description="Score trajectories exactly as the reference R2R evaluators; prints the "
+                    "aggregate metrics as JSON.")
+    parser.add_argument("--connectivity", required=True, type=Path,
+                        help="folder of <scan>_connectivity.json files")
+    parser.add_argument("--split", required=True, type=Path, help="R2R episode file (R2R_<split>.json)")
+    mode = parser.add_mutually_exclusive_group(required=True)
+    mode.add_argument("--trajectories", type=Path,
+                      help='R2R submission file: [{"instr_id", "trajectory": [[vp, heading, elev], ...]}]')
+    parser.add_argument("--out", type=Path, help="write the aggregate and per-episode metrics here (JSON)")
+    parser.set_defaults(func=run_trajectory_eval)
 
 
-def _unavailable(args: argparse.Namespace) -> int:
-    raise NotImplementedError("crossmap eval is not implemented yet")
+def run_trajectory_eval(args: argparse.Namespace) -> int:
+    """Score the trajectory file against the split; print the aggregate, optionally write --out."""
+    episodes = load_r2r(args.split)
+    trajectories = load_submission(args.trajectories)
+    by_instr = index_instructions(episodes)
+    scans = sorted({by_instr[i].scan for i in trajectories if i in by_instr})
+    graphs = load_scans(args.connectivity, scans)
+    summary, results = evaluate_trajectories(graphs, episodes, trajectories)
+    print(json.dumps(summary, indent=1))
+    if args.out is not None:
+        report = {"aggregate": summary, "episodes": [r.as_dict() for r in results]}
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=1))
+    return 0
