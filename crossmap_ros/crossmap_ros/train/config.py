@@ -1,0 +1,102 @@
+"""Training configurations as dataclasses, with named presets (`--config NAME`)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from torch import nn
+
+from crossmap_ros.model.config import CMTConfig, Seq2SeqConfig
+
+MODEL_KINDS = ("cmt", "seq2seq")
+
+
+@dataclass
+class TrainConfig:
+    """Everything a training run needs besides the world, the output folder and the device."""
+
+    model_size: str = "small"
+    """`tiny` (tests), `small` (CPU) or `paper` (Table 1): the model config preset."""
+    model_overrides: dict[str, Any] = field(default_factory=dict)
+    """Fields of CMTConfig / Seq2SeqConfig that replace the preset's values."""
+    batch_size: int = 32
+    """Episodes per update and per process (DDP: the global batch is this x world size)."""
+    lr: float = 5e-4
+    betas: tuple[float, float] = (0.99, 0.9)
+    """Table 1 prints betas (0.99, 0.9): beta2 < beta1 is unusual (Adam's default is (0.9, 0.999))
+    and means a short second-moment memory; kept as printed, configurable here."""
+    weight_decay: float = 0.0
+    grad_clip: float = 5.0
+    updates: int = 3000
+    """Total optimizer updates (pre-training + fine-tuning)."""
+    pretrain_updates: int = 1000
+    """Updates of teacher forcing + cross-modal path masking before sampled fine-tuning."""
+    mask_prob: float = 0.15
+    """Probability of masking each ground-truth action in path masking."""
+    mask_weight: float = 1.0
+    max_steps: int = 15
+    """Navigation steps per episode (actions incl. STOP); must not exceed the model's max_actions."""
+    eval_every: int = 250
+    eval_episodes: int = 0
+    """Instructions per split in periodic evaluation (0: all); the final evaluation uses all."""
+    checkpoint_every: int = 100
+    log_every: int = 10
+    select_metric: str = "SR"
+    """val_unseen metric that picks the best checkpoint (SR or SPL)."""
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        data = dict(data)
+        data["betas"] = tuple(data["betas"])
+        return cls(**data)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    "tiny": TrainConfig(
+        model_size="tiny", batch_size=8, updates=20, pretrain_updates=10, max_steps=10,
+        eval_every=10, eval_episodes=16, checkpoint_every=5, log_every=1,
+    ),
+    "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200),
+    "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000),
+}
+
+
+def preset(name: str) -> TrainConfig:
+    """A fresh copy of the named preset."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown config {name!r}; choose from {sorted(PRESETS)}")
+    return dataclasses.replace(PRESETS[name], model_overrides=dict(PRESETS[name].model_overrides))
+
+
+def model_config(kind: str, config: TrainConfig, view_dim: int) -> CMTConfig | Seq2SeqConfig:
+    """The model config for `kind` at the preset's size, with room for `max_steps` actions."""
+    if kind not in MODEL_KINDS:
+        raise ValueError(f"unknown model {kind!r}; choose from {MODEL_KINDS}")
+    cls = CMTConfig if kind == "cmt" else Seq2SeqConfig
+    if config.model_size == "tiny":
+        base = cls.small(view_dim)
+        tiny = {"hidden": 32, "heads": 2, "ff_dim": 64, "layers": 1} if kind == "cmt" else {"hidden": 32}
+        base = dataclasses.replace(base, **tiny)
+    elif config.model_size in ("small", "paper"):
+        base = getattr(cls, config.model_size)(view_dim)
+    else:
+        raise ValueError(f"unknown model_size {config.model_size!r}")
+    overrides = {"max_actions": max(base.max_actions, config.max_steps), **config.model_overrides}
+    return dataclasses.replace(base, **overrides)
+
+
+def build_model(kind: str, model_cfg: CMTConfig | Seq2SeqConfig) -> nn.Module:
+    """Instantiate the navigation model for a config."""
+    if kind == "cmt":
+        from crossmap_ros.model.cmt import CrossMapTransformer
+
+        return CrossMapTransformer(model_cfg)
+    from crossmap_ros.model.seq2seq import Seq2Seq
+
+    return Seq2Seq(model_cfg)
