@@ -95,3 +95,10 @@ def candidate_angle_features(
         )
     out = np.stack([np.cos(rel), np.sin(rel), np.cos(elev), np.sin(elev), dist], axis=1)
     return out.astype(np.float32).reshape(len(rel), 5)
+
+
+def view_indices(headings: np.ndarray, elevations: np.ndarray) -> np.ndarray:
+    """Vectorised `view_index` over arrays of headings and elevations (same rounding)."""
+    level = np.where(elevations < -LEVEL_BOUNDARY, 0, np.where(elevations > LEVEL_BOUNDARY, 2, 1))
+    k = np.floor(np.mod(headings, TWO_PI) / VIEW_STEP + 0.5).astype(np.int64) % HEADINGS_PER_LEVEL
+    return HEADINGS_PER_LEVEL * level + k
