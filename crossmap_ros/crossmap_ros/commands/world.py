@@ -1,14 +1,113 @@
-"""`crossmap world`: not built yet (see the open issues)."""
+"""`crossmap world`: make, show, describe and featurise worlds.
+
+Sub-commands: `make` and `show` (the procedural house generator, `crossmap_ros.world.procedural`,
+imported only when used), `geometry-features` (connectivity-only panorama features for real
+graphs) and `stats` (JSON statistics of a world or of real data).
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+from types import ModuleType
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("world", help="(world: not available yet)")
-    parser.set_defaults(func=_unavailable)
+    """Add `crossmap world` and its sub-commands."""
+    parser = subparsers.add_parser("world", help="make, show and inspect worlds (graphs, R2R, features)")
+    parser.set_defaults(func=lambda args: _help(parser))
+    commands = parser.add_subparsers(dest="world_command", metavar="COMMAND")
+
+    make = commands.add_parser("make", help="generate the procedural world into a directory")
+    make.add_argument("--out", type=Path, required=True, help="world directory to write")
+    make.add_argument("--seed", type=int, default=0)
+    make.add_argument("--houses", type=int, default=None, help="number of houses (generator default if omitted)")
+    make.set_defaults(func=_make)
+
+    show = commands.add_parser("show", help="draw one house of a procedural world to an image")
+    show.add_argument("--world", type=Path, required=True)
+    show.add_argument("--scan", required=True, help="house (scan) id")
+    show.add_argument("--out", type=Path, required=True, help="image file to write (e.g. house.png)")
+    show.set_defaults(func=_show)
+
+    geo = commands.add_parser("geometry-features", help="panorama features from connectivity alone, as R2R TSV")
+    geo.add_argument("--connectivity", type=Path, required=True, help="directory of <scan>_connectivity.json")
+    geo.add_argument("--out", type=Path, required=True, help="TSV file to write")
+    geo.add_argument("--scans", nargs="+", default=None, help="scan ids (default: scans.txt or all files)")
+    geo.add_argument("--quiet", action="store_true", help="no progress bar")
+    geo.set_defaults(func=_geometry_features)
+
+    stats = commands.add_parser("stats", help="print JSON statistics of a world (or of real data)")
+    source = stats.add_mutually_exclusive_group(required=True)
+    source.add_argument("--world", type=Path, help="world directory (with world.json)")
+    source.add_argument("--connectivity", type=Path, help="connectivity directory (with --r2r)")
+    stats.add_argument("--r2r", type=Path, help="R2R directory of R2R_<split>.json (with --connectivity)")
+    stats.set_defaults(func=_stats)
 
 
-def _unavailable(args: argparse.Namespace) -> int:
-    raise NotImplementedError("crossmap world is not implemented yet")
+def _help(parser: argparse.ArgumentParser) -> int:
+    parser.print_help()
+    return 2
+
+
+def _procedural(command: str) -> ModuleType | None:
+    """The generator package, or None after telling the user it is not available."""
+    try:
+        return importlib.import_module("crossmap_ros.world.procedural")
+    except ImportError as error:
+        print(
+            f"crossmap world {command}: the procedural world generator (crossmap_ros.world.procedural) "
+            f"is not available: {error}",
+            file=sys.stderr,
+        )
+        return None
+
+
+def _make(args: argparse.Namespace) -> int:
+    procedural = _procedural("make")
+    if procedural is None or not hasattr(procedural, "generate_world"):
+        if procedural is not None:
+            print("crossmap world make: crossmap_ros.world.procedural has no generate_world yet", file=sys.stderr)
+        return 2
+    options = {} if args.houses is None else {"houses": args.houses}
+    procedural.generate_world(args.out, seed=args.seed, **options)
+    print(f"wrote world to {args.out}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    procedural = _procedural("show")
+    if procedural is None or not hasattr(procedural, "draw_house"):
+        if procedural is not None:
+            print("crossmap world show: crossmap_ros.world.procedural has no draw_house yet", file=sys.stderr)
+        return 2
+    procedural.draw_house(args.world, args.scan, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _geometry_features(args: argparse.Namespace) -> int:
+    from crossmap_ros.world.geometry_features import GEOMETRY_FEATURE_DIM, write_geometry_features
+
+    start = time.perf_counter()
+    count = write_geometry_features(args.connectivity, args.out, args.scans, progress=not args.quiet)
+    elapsed = time.perf_counter() - start
+    print(f"wrote {count} viewpoints x 36 views x {GEOMETRY_FEATURE_DIM} features to {args.out} in {elapsed:.1f} s")
+    return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from crossmap_ros.world.world import World, world_statistics
+
+    if args.world is not None:
+        world = World.load(args.world, with_features=False)
+    else:
+        if args.r2r is None:
+            raise ValueError("--connectivity needs --r2r")
+        world = World.from_parts(args.connectivity, args.r2r)
+    print(json.dumps(world_statistics(world), indent=2))
+    return 0

@@ -11,6 +11,8 @@ World directory (the embedded procedural world and real data share it):
 from __future__ import annotations
 
 import json
+import re
+import statistics
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,8 +45,11 @@ class World:
         return None if self.features is None else self.features.feature_dim
 
     @classmethod
-    def load(cls, root: str | Path) -> World:
-        """Load a world directory (see the module docstring); validates R2R against the graphs."""
+    def load(cls, root: str | Path, with_features: bool = True) -> World:
+        """Load a world directory (see the module docstring); validates R2R against the graphs.
+
+        `with_features=False` skips reading the panorama file (statistics, evaluation).
+        """
         root = Path(root)
         meta_path = root / "world.json"
         if not meta_path.is_file():
@@ -55,7 +60,7 @@ class World:
             raise ValueError(f"{meta_path}: not valid JSON ({error})") from None
         if not isinstance(meta, dict):
             raise ValueError(f"{meta_path}: expected a JSON object")
-        features_file = root / meta["features"] if meta.get("features") else None
+        features_file = root / meta["features"] if with_features and meta.get("features") else None
         world = cls.from_parts(root / "connectivity", root / "r2r", features_file, meta=meta)
         expected = meta.get("feature_dim")
         if world.features is not None and expected is not None and expected != world.feature_dim:
@@ -98,3 +103,48 @@ def _split_names(r2r_dir: Path) -> list[str]:
     if not r2r_dir.is_dir():
         raise FileNotFoundError(f"R2R directory not found: {r2r_dir}")
     return sorted(p.stem[len("R2R_"):] for p in r2r_dir.glob("R2R_*.json"))
+
+
+WORD = re.compile(r"[a-z]+(?:'[a-z]+)?")
+"""A word of an instruction for statistics: lower-cased letters with an optional apostrophe part."""
+
+
+def _summary(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {"mean": 0.0, "min": 0.0, "max": 0.0}
+    return {"mean": round(statistics.fmean(values), 3), "min": round(min(values), 3), "max": round(max(values), 3)}
+
+
+def world_statistics(world: World) -> dict[str, Any]:
+    """Sizes of houses, graphs, paths and language, to compare a world with R2R."""
+    graphs = world.graphs.values()
+    lengths = [float(w) for g in graphs for _, _, w in g.graph.edges(data="weight")]
+    degrees = [float(d) for g in graphs for _, d in g.graph.degree()]
+    stats: dict[str, Any] = {
+        "name": world.meta.get("name"),
+        "kind": world.meta.get("kind"),
+        "houses": len(world.graphs),
+        "viewpoints": sum(len(g) for g in graphs),
+        "viewpoints_per_house": _summary([float(len(g)) for g in graphs]),
+        "edges": len(lengths),
+        "edge_length_m": _summary(lengths),
+        "degree": _summary(degrees),
+        "feature_dim": world.feature_dim if world.features is not None else world.meta.get("feature_dim"),
+        "splits": {},
+    }
+    vocabulary: set[str] = set()
+    for name, episodes in world.splits.items():
+        words = [WORD.findall(text.lower()) for ep in episodes for text in ep.instructions]
+        split_vocab = {w for ws in words for w in ws}
+        vocabulary |= split_vocab
+        stats["splits"][name] = {
+            "episodes": len(episodes),
+            "houses": len({ep.scan for ep in episodes}),
+            "instructions": len(words),
+            "path_length_m": _summary([ep.distance for ep in episodes]),
+            "path_edges": _summary([float(len(ep.path) - 1) for ep in episodes]),
+            "words_per_instruction": _summary([float(len(ws)) for ws in words]),
+            "vocabulary": len(split_vocab),
+        }
+    stats["vocabulary"] = len(vocabulary)
+    return stats

@@ -1,0 +1,62 @@
+"""`crossmap world` sub-commands: stats, geometry-features, and make/show without the generator."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from crossmap_ros.cli import main
+from crossmap_ros.world.features import read_tsv
+from crossmap_ros.world.geometry_features import GEOMETRY_FEATURE_DIM
+from crossmap_ros.world.graph import write_connectivity
+from crossmap_ros.world.r2r import Episode, save_r2r
+
+
+def _data(root: Path) -> tuple[Path, Path]:
+    positions = {"a": (0, 0, 1.5), "b": (0, 2, 1.5), "c": (2, 2, 1.5)}
+    conn, r2r = root / "connectivity", root / "r2r"
+    write_connectivity(conn / "h0_connectivity.json", positions, {v: 1.5 for v in positions}, [("a", "b"), ("b", "c")])
+    save_r2r(r2r / "R2R_train.json", [Episode(1, "h0", ["a", "b", "c"], 0.0, 4.0, ["Walk ahead, then turn right.", "go to c"])])
+    return conn, r2r
+
+
+def test_stats_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    conn, r2r = _data(tmp_path)
+    assert main(["world", "stats", "--connectivity", str(conn), "--r2r", str(r2r)]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["houses"] == 1 and stats["viewpoints"] == 3 and stats["edges"] == 2
+    assert stats["edge_length_m"]["mean"] == pytest.approx(2.0)
+    train = stats["splits"]["train"]
+    assert train["instructions"] == 2 and train["path_edges"]["mean"] == 2
+    assert train["words_per_instruction"]["mean"] == pytest.approx(4.0)  # 5 and 3 words
+    assert stats["vocabulary"] == 8  # walk ahead then turn right go to c
+
+
+def test_geometry_features_command(tmp_path: Path) -> None:
+    conn, _ = _data(tmp_path)
+    out = tmp_path / "geo.tsv"
+    assert main(["world", "geometry-features", "--connectivity", str(conn), "--out", str(out), "--quiet"]) == 0
+    store = read_tsv(out)
+    assert len(store) == 3 and store.feature_dim == GEOMETRY_FEATURE_DIM
+
+
+def test_errors_are_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["world", "stats", "--connectivity", str(tmp_path / "none")]) == 2
+    assert "--connectivity needs --r2r" in capsys.readouterr().err
+    assert main(["world", "stats", "--world", str(tmp_path)]) == 2
+    assert "no world.json" in capsys.readouterr().err
+
+
+def test_make_without_generator_fails_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib
+
+    try:
+        has_generator = hasattr(importlib.import_module("crossmap_ros.world.procedural"), "generate_world")
+    except ImportError:
+        has_generator = False
+    if has_generator:
+        pytest.skip("the procedural generator exists; its own tests cover `world make`")
+    assert main(["world", "make", "--out", str(tmp_path / "w")]) == 2
+    assert "crossmap world make:" in capsys.readouterr().err
