@@ -10,8 +10,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Edge.msg"
   "msg/Panorama.msg"
   "msg/Waypoint.msg"
+  "msg/NavigatedPath.msg"
   "srv/GetAdjacentEdges.srv"
   "srv/DescribePath.srv"
+  "srv/ResetRobot.srv"
   "action/FollowInstruction.action"
   DEPENDENCIES std_msgs geometry_msgs
 )

@@ -1,0 +1,9 @@
+# The path the navigator drove for one instruction, published latched when the run ends (the
+# speaker describes it when asked for "the last path").
+
+std_msgs/Header header             # stamp of the end of the run; frame_id is the map frame
+string goal_id                     # instruction/goal the run served
+string instruction                 # the instruction as received
+string[] path                      # visited node ids, start first
+uint8 reason                       # FollowInstruction.Result REASON_* code
+bool success                       # true when ended by STOP
