@@ -1,14 +1,120 @@
-"""`crossmap train`: not built yet (see the open issues)."""
+"""`crossmap train`: train a CMT or Seq2Seq policy on a world (one process, or DDP via torchrun).
+
+  crossmap train --world DIR --config small --out DIR [--model cmt|seq2seq]
+                 [--ablation none|no_language|no_vision] [--epochs N | --updates N]
+                 [--max-minutes M] [--resume] [--nproc 2]
+
+`--nproc N` re-launches the same command under `torchrun --standalone --nproc_per_node N`
+(gloo on CPU, nccl on GPU); `python -m crossmap_ros.train ...` is the torchrun entry point.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from crossmap_ros.train.config import MODEL_KINDS, PRESETS, TrainConfig, preset
+from crossmap_ros.train.data import ABLATIONS
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--world", required=True, type=Path, help="world directory (crossmap world make)")
+    parser.add_argument("--out", required=True, type=Path, help="run folder: logs, checkpoints, results")
+    parser.add_argument("--config", default="small", choices=sorted(PRESETS), help="training preset")
+    parser.add_argument("--model", default="cmt", choices=MODEL_KINDS)
+    parser.add_argument("--ablation", default="none", choices=ABLATIONS)
+    length = parser.add_mutually_exclusive_group()
+    length.add_argument("--updates", type=int, help="total optimizer updates (overrides the preset)")
+    length.add_argument("--epochs", type=float, help="total epochs over the training instructions")
+    parser.add_argument("--pretrain-updates", type=int, help="updates of teacher forcing + path masking")
+    parser.add_argument("--batch-size", type=int, help="episodes per update and process")
+    parser.add_argument("--lr", type=float)
+    parser.add_argument("--betas", type=float, nargs=2, metavar=("B1", "B2"),
+                        help="Adam betas (default as printed in Table 1: 0.99 0.9)")
+    parser.add_argument("--eval-every", type=int)
+    parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
+    parser.add_argument("--checkpoint-every", type=int)
+    parser.add_argument("--seed", type=int)
+    parser.add_argument("--max-minutes", type=float, help="stop cleanly after this much training time")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out (its config is kept)")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, mps ...")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per process (1 is fastest here)")
+    parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
+    parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("train", help="(train: not available yet)")
-    parser.set_defaults(func=_unavailable)
+    parser = subparsers.add_parser("train", help="train a navigation policy (CMT or Seq2Seq)",
+                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    parser.set_defaults(func=run)
 
 
-def _unavailable(args: argparse.Namespace) -> int:
-    raise NotImplementedError("crossmap train is not implemented yet")
+_OVERRIDES = ("updates", "pretrain_updates", "batch_size", "lr", "eval_every", "eval_episodes",
+              "checkpoint_every", "seed")
+
+
+def _count_instructions(world: Path) -> int:
+    data = json.loads((world / "r2r" / "R2R_train.json").read_text())
+    return sum(len(item["instructions"]) for item in data)
+
+
+def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
+    """The run's config, model and ablation: from run.json when resuming, else preset + flags."""
+    run_json = args.out / "run.json"
+    if args.resume and run_json.is_file():
+        run = json.loads(run_json.read_text())
+        config, model, ablation = TrainConfig.from_dict(run["train_config"]), run["model"], run["ablation"]
+    else:
+        config, model, ablation = preset(args.config), args.model, args.ablation
+        if args.betas is not None:
+            config.betas = tuple(args.betas)
+    for name in _OVERRIDES:
+        if getattr(args, name) is not None:
+            setattr(config, name, getattr(args, name))
+    if args.epochs is not None:
+        world_size = int(os.environ.get("WORLD_SIZE", args.nproc))
+        config.updates = math.ceil(args.epochs * _count_instructions(args.world) / (config.batch_size * world_size))
+    if config.pretrain_updates > config.updates:
+        config = dataclasses.replace(config, pretrain_updates=config.updates)
+    return config, model, ablation
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
+        return _relaunch(args.nproc)
+    from crossmap_ros.train.trainer import RunOptions, train
+
+    config, model, ablation = resolve_config(args)
+    options = RunOptions(world=args.world, out=args.out, model=model, ablation=ablation, device=args.device,
+                         resume=args.resume, max_minutes=args.max_minutes, threads=args.threads,
+                         progress=not args.no_progress)
+    summary = train(config, options)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(json.dumps(summary["splits"], indent=1))
+    return 0
+
+
+def _relaunch(nproc: int) -> int:
+    """Run this same `train` command under torchrun with `nproc` processes."""
+    argv = sys.argv[sys.argv.index("train") + 1:]
+    argv = [a for i, a in enumerate(argv) if a != "--nproc" and (i == 0 or argv[i - 1] != "--nproc")]
+    argv = [a for a in argv if not a.startswith("--nproc=")]
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}",
+           "-m", "crossmap_ros.train", *argv]
+    return subprocess.call(cmd)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry of `python -m crossmap_ros.train` (what torchrun starts in every process)."""
+    parser = argparse.ArgumentParser(prog="python -m crossmap_ros.train", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))

@@ -97,6 +97,6 @@ def build_model(kind: str, model_cfg: CMTConfig | Seq2SeqConfig) -> nn.Module:
         from crossmap_ros.model.cmt import CrossMapTransformer
 
         return CrossMapTransformer(model_cfg)
-    from crossmap_ros.model.seq2seq import Seq2Seq
+    from crossmap_ros.model.seq2seq import Seq2SeqAgent
 
-    return Seq2Seq(model_cfg)
+    return Seq2SeqAgent(model_cfg)

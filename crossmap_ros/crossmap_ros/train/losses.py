@@ -34,9 +34,8 @@ def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
     """Teacher forcing + (for models that have it) cross-modal path masking."""
     rec = teacher_forced(env.tables, data, rows, env.max_steps, env.blind)
     loss, batch, targets = action_loss(model, rec, data, rows, device)
-    masked = getattr(model, "masked_path_loss", None)
-    if masked is not None and mask_weight > 0:
-        loss = loss + mask_weight * masked(batch, targets, mask_prob, generator)
+    if getattr(model, "supports_path_masking", False) and mask_weight > 0:
+        loss = loss + mask_weight * model.masked_path_loss(batch, targets, mask_prob, generator)
     return loss
 
 
