@@ -1,7 +1,8 @@
-"""`crossmap eval`: R2R navigation metrics of a trajectory file (R2R submission format).
+"""`crossmap eval`: R2R navigation metrics of a trajectory file (R2R submission format), of a
+trained checkpoint, or of a reference agent (random walk, shortest path) on a world's split.
 
-Modes are alternatives in one required group (`--trajectories` for now); each mode is a
-`run_*_eval(args)` function, so another mode adds its flag to the group and a dispatch on it.
+Modes are alternatives in one required group (`--trajectories`, `--checkpoint`, `--agent`); each
+mode is a `run_*_eval(args)` function, so another mode adds its flag to the group and a dispatch on it.
 """
 
 from __future__ import annotations
@@ -22,14 +23,44 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "eval", help="navigation metrics (SR, OSR, SPL, nDTW, SDTW, CLS, TL, NE, OE)",
         description="Score trajectories exactly as the reference R2R evaluators; prints the "
                     "aggregate metrics as JSON.")
-    parser.add_argument("--connectivity", required=True, type=Path,
-                        help="folder of <scan>_connectivity.json files")
-    parser.add_argument("--split", required=True, type=Path, help="R2R episode file (R2R_<split>.json)")
+    parser.add_argument("--connectivity", type=Path,
+                        help="folder of <scan>_connectivity.json files (--trajectories mode)")
+    parser.add_argument("--split", required=True,
+                        help="R2R episode file (R2R_<split>.json) with --trajectories; "
+                             "a split name (val_unseen ...) of --world otherwise")
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--trajectories", type=Path,
                       help='R2R submission file: [{"instr_id", "trajectory": [[vp, heading, elev], ...]}]')
-    parser.add_argument("--out", type=Path, help="write the aggregate and per-episode metrics here (JSON)")
-    parser.set_defaults(func=run_trajectory_eval)
+    mode.add_argument("--checkpoint", type=Path, help="policy checkpoint folder (a run's best/); greedy rollouts")
+    mode.add_argument("--agent", choices=("random", "shortest"), help="reference agent")
+    parser.add_argument("--world", type=Path, help="world directory (--checkpoint and --agent modes)")
+    parser.add_argument("--device", default="cpu", help="torch device for --checkpoint")
+    parser.add_argument("--out", type=Path,
+                        help="--trajectories: the metrics (JSON); --checkpoint/--agent: the trajectories, "
+                             "with the metrics beside them in <stem>.metrics.json")
+    parser.set_defaults(func=run_eval)
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    """Dispatch on the mode."""
+    if args.trajectories is not None:
+        if args.connectivity is None:
+            raise ValueError("--trajectories needs --connectivity")
+        args.split = Path(args.split)
+        return run_trajectory_eval(args)
+    return run_agent_eval(args)
+
+
+def run_agent_eval(args: argparse.Namespace) -> int:
+    """Roll out a checkpoint or reference agent on --world's --split; print the aggregate."""
+    from crossmap_ros.train.evaluate import run_agent_eval as evaluate_agent
+
+    if args.world is None or args.out is None:
+        raise ValueError("--checkpoint and --agent need --world and --out")
+    summary = evaluate_agent(args.world, args.split, args.out, checkpoint=args.checkpoint,
+                             agent=args.agent, device=args.device)
+    print(json.dumps(summary, indent=1))
+    return 0
 
 
 def run_trajectory_eval(args: argparse.Namespace) -> int:

@@ -6,6 +6,9 @@ produce R2R-format trajectories through the same NavEnv, and are scored by the s
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import torch
 from torch import nn
@@ -72,3 +75,39 @@ def score(world, split: str, trajectories: list[dict]) -> tuple[dict[str, float]
     """Aggregate and per-episode metrics of R2R-format trajectories on `split` of `world`."""
     summary, results = evaluate_trajectories(world.graphs, world.split(split), parse_submission(trajectories))
     return summary, [r.as_dict() for r in results]
+
+
+def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | None = None,
+                   agent: str | None = None, device: str = "cpu", batch_size: int = 64,
+                   max_steps: int | None = None) -> dict[str, float]:
+    """Roll out a checkpoint (greedy) or a reference agent on `split`; write trajectories + metrics.
+
+    `out` gets the R2R-format trajectories; `<out stem>.metrics.json` the aggregate and
+    per-episode metrics. The checkpoint's training ablation (blanked language, zeroed vision) and
+    step limit are applied, so a policy is scored under the inputs it was trained with.
+    """
+    from crossmap_ros.model.language import InstructionTokenizer
+    from crossmap_ros.train.checkpointing import load_policy
+    from crossmap_ros.train.env import WorldTables
+    from crossmap_ros.world.world import World
+
+    world = World.load(world_dir)
+    tables = WorldTables.build(world)
+    info: dict = {}
+    model = None
+    if checkpoint is not None:
+        model, info = load_policy(Path(checkpoint), torch.device(device))
+    ablation = info.get("ablation", "none")
+    data = InstructionDataset.build(world.split(split), InstructionTokenizer(), ablation)
+    env = NavEnv(tables, max_steps or info.get("max_steps", 15), blind=ablation == "no_vision")
+    if model is not None:
+        trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
+    else:
+        trajectories = reference_trajectories(agent or "shortest", env, data)
+    summary, episodes = score(world, split, trajectories)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(trajectories))
+    report = {"agent": str(checkpoint) if checkpoint else agent, "split": split, "ablation": ablation,
+              "aggregate": summary, "episodes": episodes}
+    out.with_name(out.stem + ".metrics.json").write_text(json.dumps(report, indent=1))
+    return summary
