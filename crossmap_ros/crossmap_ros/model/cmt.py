@@ -34,7 +34,8 @@ Environment dropout (Table 1, 0.4): one feature-channel mask per episode, shared
 candidates and action tokens of that episode (as in EnvDrop: the same "environment" is seen
 differently); in `step` the mask is drawn in `encode_text` and kept in TextMemory.
 
-Changes: none since the first version.
+Changes since the first commit: class attribute `supports_path_masking` (True here, False on
+the Seq2Seq baseline, which has the same interface otherwise).
 """
 
 from __future__ import annotations
@@ -116,6 +117,8 @@ def _shift(x: torch.Tensor) -> torch.Tensor:
 class CrossMapTransformer(nn.Module):
     """The CMT of Magassouba, Sugiura and Kawai; see the module docstring for the contract."""
 
+    supports_path_masking = True
+
     def __init__(self, config: CMTConfig, pretrained_words: bool | None = None) -> None:
         """`pretrained_words` overrides config.pretrained_words (False when loading weights)."""
         super().__init__()
@@ -194,7 +197,7 @@ class CrossMapTransformer(nn.Module):
         cands = self.cand_in(torch.cat([cand_feats, cand_angles], dim=-1))
         keys = torch.cat([self.stop.expand(*cands.shape[:-2], 1, -1), cands], dim=-2)
         logits = (keys @ h.unsqueeze(-1)).squeeze(-1) / math.sqrt(h.shape[-1])
-        valid = torch.cat([torch.ones_like(cand_mask[..., :1]), cand_mask.bool()], dim=-1)
+        valid = F.pad(cand_mask.bool(), (1, 0), value=True)  # STOP is always valid
         return logits.masked_fill(~valid, float("-inf"))
 
     def _action_tokens(

@@ -138,6 +138,10 @@ class SpeakerConfig(_JsonConfig):
     word_dim: int = MINILM_DIM
     pretrained_words: bool = True
     freeze_words: bool = False
+    cls_id: int = 101  # MiniLM [CLS], [SEP], [PAD], [MASK]
+    sep_id: int = 102
+    pad_id: int = 0
+    mask_id: int = 103
 
     def __post_init__(self) -> None:
         _check_heads("SpeakerConfig", self.hidden, self.heads)

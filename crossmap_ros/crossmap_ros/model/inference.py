@@ -1,0 +1,140 @@
+"""NavigationPolicy: the robot-side wrapper that turns panoramas and edges into waypoint choices.
+
+It keeps the instruction encoding and the action decoder's key/value cache between steps, so one
+step costs one encoder pass over the current views plus one cached decoder position. Headings are
+absolute (radians clockwise from +y); after a move the robot's heading is the heading of the
+traversed edge (`Decision.heading`), which the caller passes back as `robot_heading`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_index
+from .checkpoint import load_model
+from .language import InstructionTokenizer
+
+
+@dataclass(frozen=True)
+class CandidateEdge:
+    target_id: str
+    heading: float  # absolute heading of the edge, radians
+    elevation: float  # radians
+    distance: float  # metres
+
+
+@dataclass(frozen=True)
+class ResetInfo:
+    truncated: bool  # the instruction had more than 40 subwords and was cut
+    num_tokens: int  # including CLS and SEP
+
+
+@dataclass(frozen=True)
+class Decision:
+    stop: bool
+    target_id: str | None  # None when stopping
+    index: int  # 0 = STOP, 1 + j = edge j
+    probabilities: dict[str, float]  # by target_id, plus "STOP"
+    heading: float | None = None  # the robot heading after the move (the edge's heading)
+    forced: bool = False  # STOP forced because the episode reached config.max_actions
+
+
+class NavigationPolicy:
+    """Greedy CMT (or Seq2Seq) policy with a per-episode cache; one instance per robot."""
+
+    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.config = model.config  # type: ignore[attr-defined]
+        self.tokenizer = InstructionTokenizer(self.config.max_tokens)
+        self._text = None
+        self._cache = None
+        self._action = None
+        self._finished = True
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> NavigationPolicy:
+        model = load_model(path, device)
+        if not hasattr(model, "step"):
+            raise ValueError(f"{path}: model {type(model).__name__} is not a navigation policy")
+        return cls(model, device)
+
+    @property
+    def steps_taken(self) -> int:
+        return 0 if self._cache is None else self._cache.length
+
+    @torch.no_grad()
+    def reset(self, instruction: str) -> ResetInfo:
+        """Start a new episode; ValueError for an empty instruction."""
+        enc = self.tokenizer.encode(instruction)
+        self._text = self.model.encode_text(
+            enc.input_ids.to(self.device), enc.attention_mask.to(self.device)
+        )
+        self._cache = None
+        self._action = torch.zeros(1, self.config.view_dim + 5, device=self.device)
+        self._finished = False
+        return ResetInfo(enc.truncated[0], enc.num_tokens[0])
+
+    def _check(self, panorama: np.ndarray, robot_heading: float, edges: Sequence[CandidateEdge]):
+        f = self.config.view_dim
+        pano = np.asarray(panorama)
+        if pano.shape != (NUM_VIEWS, f):
+            raise ValueError(f"panorama must have shape ({NUM_VIEWS}, {f}), got {pano.shape}")
+        if not np.isfinite(pano).all():
+            raise ValueError(f"panorama of shape {pano.shape} contains NaN or inf")
+        if not math.isfinite(robot_heading):
+            raise ValueError(f"robot_heading must be finite, got {robot_heading}")
+        ids = [e.target_id for e in edges]
+        if len(set(ids)) != len(ids) or "STOP" in ids:
+            raise ValueError(f"edge target ids must be unique and not 'STOP', got {ids}")
+        for e in edges:
+            values = (e.heading, e.elevation, e.distance)
+            if not all(math.isfinite(v) for v in values) or e.distance < 0:
+                raise ValueError(f"edge to {e.target_id!r} has invalid geometry {values}")
+        return pano.astype(np.float32)
+
+    @torch.no_grad()
+    def step(
+        self, panorama: np.ndarray, robot_heading: float, edges: Sequence[CandidateEdge]
+    ) -> Decision:
+        """Choose STOP or one of `edges` (greedy) from the panorama (36, F) at the current node."""
+        if self._finished:
+            raise RuntimeError("no episode running: call reset(instruction) first")
+        pano = self._check(panorama, robot_heading, edges)
+        if self.steps_taken >= self.config.max_actions:
+            self._finished = True
+            return Decision(True, None, 0, {"STOP": 1.0}, None, forced=True)
+        dev = self.device
+        toward = [view_index(e.heading, e.elevation) for e in edges]
+        cand_feats = pano[toward].reshape(len(edges), pano.shape[1])
+        cand_angles = candidate_angle_features(
+            robot_heading, [e.heading for e in edges], [e.elevation for e in edges],
+            [e.distance for e in edges],
+        )
+        feats = torch.from_numpy(cand_feats).to(dev)[None]
+        angles = torch.from_numpy(cand_angles).to(dev)[None]
+        logits, _, self._cache = self.model.step(
+            self._text,
+            torch.from_numpy(pano).to(dev)[None],
+            torch.from_numpy(view_angle_features(robot_heading)).to(dev)[None],
+            feats,
+            angles,
+            torch.ones(1, len(edges), dtype=torch.bool, device=dev),
+            self._action,
+            self._cache,
+        )
+        probs = logits[0].softmax(-1).cpu().tolist()
+        probabilities = {"STOP": probs[0], **{e.target_id: p for e, p in zip(edges, probs[1:])}}
+        index = int(np.argmax(probs))
+        if index == 0:
+            self._finished = True
+            return Decision(True, None, 0, probabilities)
+        self._action = torch.cat([feats[:, index - 1], angles[:, index - 1]], dim=-1)
+        edge = edges[index - 1]
+        return Decision(False, edge.target_id, index, probabilities, edge.heading % (2 * math.pi))

@@ -1,0 +1,85 @@
+"""CrossMap Speaker: masks, both losses, overfit, greedy and beam decoding to text."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from crossmap_ros.model.config import SpeakerConfig
+from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.speaker import CrossMapSpeaker
+
+torch.set_num_threads(1)
+
+
+def tiny() -> CrossMapSpeaker:
+    return CrossMapSpeaker(
+        SpeakerConfig(
+            action_dim=16, hidden=32, heads=4, ff_dim=64, dropout=0.0, max_actions=6,
+            word_dim=16, pretrained_words=False,
+        )
+    )
+
+
+@pytest.fixture(scope="module")
+def data() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    o_a = torch.randn(2, 6, 16, generator=g)
+    path_mask = torch.tensor([[1, 1, 1, 1, 1, 1], [1, 1, 1, 0, 0, 0]], dtype=torch.bool)
+    enc = InstructionTokenizer().encode(["walk past the sofa and stop.", "turn left"])
+    return o_a, path_mask, enc.input_ids, enc.attention_mask
+
+
+def test_causal_mask_hides_future_tokens() -> None:
+    m = CrossMapSpeaker._attention_mask(
+        torch.ones(1, 2, dtype=torch.bool), torch.ones(1, 3, dtype=torch.bool), "causal"
+    )[0, 0]
+    assert m[:2, :2].all() and not m[:2, 2:].any()  # path sees path only
+    assert m[2:, :2].all() and torch.equal(m[2:, 2:], torch.ones(3, 3).tril().bool())
+    full = CrossMapSpeaker._attention_mask(
+        torch.ones(1, 2, dtype=torch.bool), torch.ones(1, 3, dtype=torch.bool), "bidirectional"
+    )
+    assert full.all()
+
+
+def test_causal_logits_do_not_see_later_tokens(data) -> None:
+    o_a, pm, ids, am = data
+    model = tiny().eval()
+    a = model(o_a, pm, ids, am, "causal")
+    changed = ids.clone()
+    changed[:, 4:] = 2000
+    b = model(o_a, pm, changed, am, "causal")
+    torch.testing.assert_close(a[:, :4], b[:, :4])
+
+
+def test_alternating_losses_overfit(data) -> None:
+    o_a, pm, ids, am = data
+    torch.manual_seed(0)
+    model = tiny().train()
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    first = model.loss(o_a, pm, ids, am, "causal").item()
+    for i in range(200):
+        opt.zero_grad()
+        mode = "causal" if i % 2 == 0 else "bidirectional"
+        model.loss(o_a, pm, ids, am, mode).backward()
+        opt.step()
+    model.eval()
+    assert model.loss(o_a, pm, ids, am, "causal").item() < 0.1 * first
+    tok = InstructionTokenizer()
+    greedy = model.decode(o_a, pm, beam_size=1)
+    beam = model.decode(o_a, pm, beam_size=3)
+    assert greedy.shape == beam.shape == (2, 42)
+    assert (greedy[:, 0] == 101).all() and (beam[:, 0] == 101).all()
+    texts = model.generate(o_a, pm, tok, beam_size=3)
+    assert texts == ["walk past the sofa and stop.", "turn left"]
+    assert model.generate(o_a, pm, tok, beam_size=1) == texts
+
+
+def test_decode_terminates_with_sep_untrained(data) -> None:
+    o_a, pm, _, _ = data
+    model = tiny().eval()
+    for k in (1, 4):
+        ids = model.decode(o_a, pm, beam_size=k, max_len=10)
+        assert ids.shape == (2, 10)
+        assert ((ids == 102).sum(1) == 1).all()
+        assert not (ids[:, 1:] == 101).any()
