@@ -1,0 +1,102 @@
+"""Start node processes without ros2 launch (not installable here): for the demo, bench and tests.
+
+Each node runs as `python -m crossmap_ros.nodes.<name> --ros-args ...` in its own process group,
+so stopping it (SIGTERM to the group, SIGKILL after a grace period) also stops anything it spawned
+and never touches other processes. The environment is inherited, after forcing localhost-only
+discovery.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import IO
+
+ParamValue = str | int | float | bool
+NODE_NAMES = ("map_server", "navigator", "speaker", "bringup")
+
+
+def ros_args(params: Mapping[str, ParamValue] | None = None, params_file: str | Path | None = None,
+             log_level: str | None = None, namespace: str | None = None) -> list[str]:
+    """`--ros-args` for a node: a parameter file first, then single parameters that override it."""
+    args = ["--ros-args"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    if params_file is not None:
+        args += ["--params-file", str(params_file)]
+    for name, value in (params or {}).items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        if isinstance(value, str):
+            text = f"'{value}'" if value == "" or _yaml_would_retype(value) else value
+        args += ["-p", f"{name}:={text}"]
+    if log_level:
+        args += ["--log-level", log_level]
+    return args
+
+
+def _yaml_would_retype(text: str) -> bool:
+    """True when `-p name:=text` would be parsed as a number/bool instead of a string."""
+    import yaml
+
+    return not isinstance(yaml.safe_load(text), str)
+
+
+class NodeProcess:
+    """One node in its own process group; `stop()` is idempotent and safe after a crash."""
+
+    def __init__(self, name: str, params: Mapping[str, ParamValue] | None = None,
+                 params_file: str | Path | None = None, log_path: str | Path | None = None,
+                 log_level: str | None = None, namespace: str | None = None) -> None:
+        if name not in NODE_NAMES:
+            raise ValueError(f"unknown node {name!r}; expected one of {NODE_NAMES}")
+        self.name = name
+        self.log_path = Path(log_path) if log_path is not None else None
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+        self._log: IO[bytes] | None = open(self.log_path, "wb") if self.log_path else None
+        command = [sys.executable, "-m", f"crossmap_ros.nodes.{name}",
+                   *ros_args(params, params_file, log_level, namespace)]
+        self.process = subprocess.Popen(
+            command, env=env, start_new_session=True,
+            stdout=self._log or subprocess.DEVNULL, stderr=subprocess.STDOUT,
+        )
+
+    @property
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def log_text(self) -> str:
+        """What the node has logged so far (empty without a log file)."""
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        """SIGTERM the process group, wait, SIGKILL if it lingers; returns the exit code."""
+        if self.running:
+            _signal_group(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                _signal_group(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        return self.process.returncode
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _signal_group(pid: int, sig: signal.Signals) -> None:
+    try:
+        os.killpg(pid, sig)
+    except ProcessLookupError:
+        pass
