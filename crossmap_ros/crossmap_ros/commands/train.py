@@ -20,8 +20,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from crossmap_ros.train.config import MODEL_KINDS, PRESETS, TrainConfig, preset
-from crossmap_ros.train.data import ABLATIONS
+from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,16 +1,22 @@
-"""Training configurations as dataclasses, with named presets (`--config NAME`)."""
+"""Training configurations as dataclasses, with named presets (`--config NAME`).
+
+Torch-free at import, so `crossmap --help` and the CLI parsers stay fast.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
-
-from torch import nn
+from typing import TYPE_CHECKING, Any
 
 from crossmap_ros.model.config import CMTConfig, Seq2SeqConfig
 
+if TYPE_CHECKING:
+    from torch import nn
+
 MODEL_KINDS = ("cmt", "seq2seq")
+ABLATIONS = ("none", "no_language", "no_vision")
+"""no_language: instruction blanked to CLS + SEP; no_vision: view and candidate features zeroed."""
 
 
 @dataclass

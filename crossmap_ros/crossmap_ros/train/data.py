@@ -16,10 +16,10 @@ import torch
 
 from crossmap_ros.model.cmt import NavBatch
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.train.config import ABLATIONS
 from crossmap_ros.train.env import STOP, EpisodeStart, Observation, WorldTables
 from crossmap_ros.world.r2r import Episode, InstructionItem, expand_instructions
 
-ABLATIONS = ("none", "no_language", "no_vision")
 IGNORE = -100
 """Target value of padded steps (torch cross_entropy's default ignore_index)."""
 

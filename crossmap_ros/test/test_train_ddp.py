@@ -1,0 +1,31 @@
+"""DDP smoke: two CPU processes under torchrun (gloo) train a few updates; rank 0 writes the run."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from train_worlds import make_grid_world
+
+
+def test_two_process_training(tmp_path: Path) -> None:
+    world = make_grid_world(tmp_path / "world")
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+           "-m", "crossmap_ros.train", "--world", str(world), "--out", str(out), "--config", "tiny",
+           "--updates", "6", "--pretrain-updates", "3", "--checkpoint-every", "3", "--no-progress"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = json.loads((out / "run.json").read_text())
+    assert run["world_size"] == 2
+    with (out / "train.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["update"]) for r in rows] == list(range(1, 7))
+    assert {r["phase"] for r in rows} == {"pretrain", "finetune"}
+    assert (out / "last" / "rng_rank1.json").is_file()
+    assert json.loads((out / "results.json").read_text())["world_size"] == 2
