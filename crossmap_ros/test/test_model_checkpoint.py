@@ -87,3 +87,19 @@ def test_unknown_kind_and_bad_config(tmp_path: Path) -> None:
     (path / "config.json").write_text(json.dumps(meta))
     with pytest.raises(CheckpointError, match="unknown field.*bogus"):
         read_config(path)
+
+
+def test_seq2seq_and_speaker_round_trip(tmp_path: Path) -> None:
+    from test_model_seq2seq import tiny as tiny_seq2seq
+    from test_model_speaker import tiny as tiny_speaker
+
+    agent = tiny_seq2seq().eval()
+    batch, _ = random_batch()
+    loaded = load_model(save_checkpoint(tmp_path / "s2s", agent))
+    assert torch.equal(loaded(batch).logits, agent(batch).logits)
+
+    speaker = tiny_speaker().eval()
+    path = save_checkpoint(tmp_path / "cms", speaker)
+    assert read_config(path)[0] == "speaker"
+    o_a, pm = torch.randn(2, 4, 16), torch.ones(2, 4, dtype=torch.bool)
+    assert torch.equal(load_model(path).decode(o_a, pm, 2, 8), speaker.decode(o_a, pm, 2, 8))
