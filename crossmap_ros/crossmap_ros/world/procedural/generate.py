@@ -79,6 +79,7 @@ def generate_world(
     scans: dict[str, list[str]] = {"train": [], "val_seen": [], "val_unseen": [], "test": []}
     features: list[tuple[str, str, np.ndarray]] = []
     n_vps = n_edges = 0
+    aug_debt = 0  # aug paths small houses could not supply, asked of the next train houses
     for index, role in enumerate(tqdm(roles, desc="houses", disable=not progress)):
         house = build_house(f"house_{index:03d}", np.random.default_rng([seed, index, 0]))
         n_vps, n_edges = n_vps + len(house.viewpoints), n_edges + len(house.edges)
@@ -90,7 +91,9 @@ def generate_world(
         rng = np.random.default_rng([seed, index, 2])
         writer = InstructionWriter(house)
         if role == "train":
-            groups = sample_paths(house, [paths_per_house, val_seen_per_house, aug_factor * paths_per_house], rng)
+            want_aug = aug_factor * paths_per_house + aug_debt
+            groups = sample_paths(house, [paths_per_house, val_seen_per_house, want_aug], rng)
+            aug_debt = want_aug - len(groups[2])
             named = {"train": groups[0], "val_seen": groups[1], "aug": groups[2]}
             scans["train"].append(house.scan)
             scans["val_seen"].append(house.scan)

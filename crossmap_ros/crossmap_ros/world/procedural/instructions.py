@@ -34,6 +34,7 @@ OBJECT_WORDS: dict[str, tuple[str, ...]] = {
 PASSING_ROOMS = frozenset({"hallway", "entryway", "stairs"})
 GOAL_RADIUS = 2.5
 PASS_RADIUS = 1.8
+DOOR_RADIUS = 1.3
 
 
 @dataclass
@@ -150,7 +151,25 @@ class InstructionWriter:
             if nearest == goal:
                 return Event("stop", "object", room=room, obj=obj.category)
         entered_last = sum(1 for v in sample.path if v in same_room) == 1
+        if not entered_last:
+            beside = self._door_beside(goal, room, same_room)
+            if beside is not None:
+                return Event("stop", "door", room=room, obj=beside.type)
         return Event("stop", "inside" if entered_last else "room", room=room)
+
+    def _door_beside(self, goal: int, room: Room, same_room: list[int]) -> Room | None:
+        """The room behind a door right next to the goal, if the goal is that door's closest point."""
+        pos = self.house.positions
+        for door in self.house.layout.doors:
+            if room.id not in door.rooms or door.kind == "opening":
+                continue
+            c = np.array(door.centre)
+            nearest = min(same_room, key=lambda v: float(np.hypot(*(pos[v][:2] - c))))
+            if nearest == goal and float(np.hypot(*(pos[goal][:2] - c))) < DOOR_RADIUS:
+                other = self.house.layout.rooms[door.rooms[0] if door.rooms[1] == room.id else door.rooms[1]]
+                if other.type != room.type:
+                    return other
+        return None
 
     def _distinctive(self, room: Room) -> str:
         """A category this room has and its same-type siblings on the floor lack ('' if none)."""
@@ -189,6 +208,9 @@ class InstructionWriter:
             named.add(ev.room.id)
             if ev.room.type in ("hallway", "entryway"):
                 return _pick(rng, ("go into ", "walk into ", "step into ", "continue into ")) + self._room(ev.room, rng)
+            if ev.room.type == "stairs":
+                return _pick(rng, ("walk to the stairs", "head to the staircase", "go over to the stairs",
+                                   "walk toward the stairs"))
             verb = _pick(rng, ("enter ", "go into ", "walk into ", "head into "))
             return verb + self._room(ev.room, rng, goal=ev.room.id == goal_room.id)
         if ev.kind == "stairs":
@@ -217,7 +239,12 @@ class InstructionWriter:
             if ev.room.id in named and rng.random() < 0.6:
                 return f"{stop} {near} {thing}"
             return f"{stop} {near} {thing} in {room}"
+        if ev.detail == "door":
+            other = "the " + _pick(rng, ROOM_WORDS[ev.obj])
+            return _pick(rng, (f"{stop} in {room} outside {other}", f"{stop} in {room} by the door to {other}",
+                               f"{stop} in {room} at the entrance of {other}"))
         if ev.detail == "inside":
+            stop = _pick(rng, ("stop", "wait"))
             return _pick(rng, (f"{stop} just inside {room}", f"{stop} once you enter {room}",
                                f"{stop} as soon as you are in {room}"))
         return _pick(rng, (f"{stop} in {room}", f"{stop} in the middle of {room}", f"{stop} inside {room}"))
