@@ -93,7 +93,7 @@ class InstructionWriter:
         heading = sample.heading
         stop = self._stop(sample)
         mentioned: set[str] = {stop.obj}
-        landmark_rate = float(rng.uniform(0.2, 0.8))
+        landmark_rate = float(rng.uniform(0.1, 0.6))
         i = 0
         while i < len(path) - 1:
             a, b = path[i], path[i + 1]
@@ -190,7 +190,8 @@ class InstructionWriter:
 
     def _clause(self, ev: Event, goal_room: Room, named: set[int], rng: np.random.Generator) -> str:
         if ev.kind == "forward":
-            return _pick(rng, ("walk forward", "go straight ahead", "walk straight", "head forward"))
+            return _pick(rng, ("walk forward", "go straight ahead", "walk straight", "head forward", "move forward",
+                               "proceed straight", "continue straight ahead"))
         if ev.kind == "turn":
             if ev.detail == "around":
                 return _pick(rng, ("turn around", "turn back", "make a u-turn"))
@@ -202,32 +203,34 @@ class InstructionWriter:
                                f"turn to your {side}"))
         if ev.kind == "exit":
             assert ev.room is not None
-            return _pick(rng, ("walk out of ", "exit ", "leave ", "go out of ")) + self._room(ev.room, rng)
+            return _pick(rng, ("walk out of ", "exit ", "leave ", "go out of ", "step out of ", "head out of ")) + self._room(ev.room, rng)
         if ev.kind == "enter":
             assert ev.room is not None
             named.add(ev.room.id)
             if ev.room.type in ("hallway", "entryway"):
-                return _pick(rng, ("go into ", "walk into ", "step into ", "continue into ")) + self._room(ev.room, rng)
+                return _pick(rng, ("go into ", "walk into ", "step into ", "continue into ", "proceed into ")) + self._room(ev.room, rng)
             if ev.room.type == "stairs":
                 return _pick(rng, ("walk to the stairs", "head to the staircase", "go over to the stairs",
                                    "walk toward the stairs"))
-            verb = _pick(rng, ("enter ", "go into ", "walk into ", "head into "))
+            verb = _pick(rng, ("enter ", "go into ", "walk into ", "head into ", "make your way into ", "step into "))
             return verb + self._room(ev.room, rng, goal=ev.room.id == goal_room.id)
         if ev.kind == "stairs":
             if ev.detail == "up":
                 return _pick(rng, ("go up the stairs", "walk up the staircase", "climb the stairs",
-                                   "head upstairs", "walk up the steps"))
+                                   "head upstairs", "walk up the steps", "take the stairs up", "go upstairs"))
             return _pick(rng, ("go down the stairs", "walk down the staircase", "head downstairs",
-                               "walk down the steps", "descend the stairs"))
+                               "walk down the steps", "descend the stairs", "take the stairs down",
+                               "go downstairs"))
         if ev.kind == "pass":
             thing = "the " + _pick(rng, OBJECT_WORDS.get(ev.obj, (ev.obj,)))
             return _pick(rng, (f"walk past {thing}", f"pass {thing} on your {ev.detail}",
-                               f"go past {thing} on your {ev.detail}", f"keep {thing} on your {ev.detail}"))
+                               f"go past {thing} on your {ev.detail}", f"keep {thing} on your {ev.detail}",
+                               f"walk by {thing}", f"continue past {thing}"))
         return self._stop_clause(ev, named, rng)
 
     def _stop_clause(self, ev: Event, named: set[int], rng: np.random.Generator) -> str:
         assert ev.room is not None
-        stop = _pick(rng, ("stop", "wait", "stand"))
+        stop = _pick(rng, ("stop", "wait", "stand", "halt", "come to a stop"))
         if ev.room.type == "stairs":
             where = {"up": "at the top of the stairs", "down": "at the bottom of the stairs",
                      "on": "halfway along the staircase", "foot": "next to the stairs"}[ev.detail]
@@ -235,7 +238,7 @@ class InstructionWriter:
         room = self._room(ev.room, rng, goal=ev.room.id not in named)
         if ev.detail == "object":
             thing = "the " + _pick(rng, OBJECT_WORDS.get(ev.obj, (ev.obj,)))
-            near = _pick(rng, ("next to", "by", "in front of", "near", "beside"))
+            near = _pick(rng, ("next to", "by", "in front of", "near", "beside", "close to", "right by"))
             if ev.room.id in named and rng.random() < 0.6:
                 return f"{stop} {near} {thing}"
             return f"{stop} {near} {thing} in {room}"
@@ -267,5 +270,7 @@ class InstructionWriter:
             for k, part in enumerate(parts[1:], start=1):
                 joint = " and " if k == len(parts) - 1 else _pick(rng, (", ", ", then ", " and "))
                 text += joint + part
+            if texts and rng.random() < 0.25:
+                text = _pick(rng, ("then ", "next, ", "after that, ", "from there, ")) + text
             texts.append(text[0].upper() + text[1:] + ".")
         return " ".join(texts)
