@@ -49,14 +49,19 @@ def test_errors_are_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "no world.json" in capsys.readouterr().err
 
 
-def test_make_without_generator_fails_clearly(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    import importlib
+def test_make_and_show_a_tiny_world(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
 
-    try:
-        has_generator = hasattr(importlib.import_module("crossmap_ros.world.procedural"), "generate_world")
-    except ImportError:
-        has_generator = False
-    if has_generator:
-        pytest.skip("the procedural generator exists; its own tests cover `world make`")
-    assert main(["world", "make", "--out", str(tmp_path / "w")]) == 2
-    assert "crossmap world make:" in capsys.readouterr().err
+    world = tmp_path / "w"
+    assert main(["world", "make", "--out", str(world), "--seed", "3", "--houses", "3"]) == 0
+    meta = json.loads((world / "world.json").read_text())
+    assert meta["seed"] == 3
+    episodes = json.loads((world / "r2r" / "R2R_val_unseen.json").read_text())
+    episode = episodes[0]
+    png = tmp_path / "house.png"
+    args = ["world", "show", "--world", str(world), "--scan", episode["scan"], "--out", str(png),
+            "--path-id", str(episode["path_id"])]
+    assert main(args) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(args[:-1] + ["no-such-path"]) == 2
+    assert "no path_id 'no-such-path'" in capsys.readouterr().err

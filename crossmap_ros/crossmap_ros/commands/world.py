@@ -8,12 +8,9 @@ graphs) and `stats` (JSON statistics of a world or of real data).
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
-import sys
 import time
 from pathlib import Path
-from types import ModuleType
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -24,14 +21,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     make = commands.add_parser("make", help="generate the procedural world into a directory")
     make.add_argument("--out", type=Path, required=True, help="world directory to write")
-    make.add_argument("--seed", type=int, default=0)
-    make.add_argument("--houses", type=int, default=None, help="number of houses (generator default if omitted)")
+    make.add_argument("--seed", type=int, default=None, help="generator seed (default: the default world's)")
+    make.add_argument("--houses", type=int, default=None, help="number of houses (default: the default world's)")
     make.set_defaults(func=_make)
 
     show = commands.add_parser("show", help="draw one house of a procedural world to an image")
     show.add_argument("--world", type=Path, required=True)
     show.add_argument("--scan", required=True, help="house (scan) id")
     show.add_argument("--out", type=Path, required=True, help="image file to write (e.g. house.png)")
+    show.add_argument("--path-id", default=None, help="highlight this R2R path_id of the house")
+    show.add_argument("--split", default="val_unseen", help="R2R split holding --path-id")
     show.set_defaults(func=_show)
 
     geo = commands.add_parser("geometry-features", help="panorama features from connectivity alone, as R2R TSV")
@@ -54,38 +53,31 @@ def _help(parser: argparse.ArgumentParser) -> int:
     return 2
 
 
-def _procedural(command: str) -> ModuleType | None:
-    """The generator package, or None after telling the user it is not available."""
-    try:
-        return importlib.import_module("crossmap_ros.world.procedural")
-    except ImportError as error:
-        print(
-            f"crossmap world {command}: the procedural world generator (crossmap_ros.world.procedural) "
-            f"is not available: {error}",
-            file=sys.stderr,
-        )
-        return None
-
-
 def _make(args: argparse.Namespace) -> int:
-    procedural = _procedural("make")
-    if procedural is None or not hasattr(procedural, "generate_world"):
-        if procedural is not None:
-            print("crossmap world make: crossmap_ros.world.procedural has no generate_world yet", file=sys.stderr)
-        return 2
-    options = {} if args.houses is None else {"houses": args.houses}
-    procedural.generate_world(args.out, seed=args.seed, **options)
-    print(f"wrote world to {args.out}")
+    from crossmap_ros.world.procedural import DEFAULT_HOUSES, DEFAULT_SEED, generate_world
+
+    seed = DEFAULT_SEED if args.seed is None else args.seed
+    houses = DEFAULT_HOUSES if args.houses is None else args.houses
+    summary = generate_world(args.out, seed=seed, houses=houses)
+    print(f"wrote world to {args.out} (seed {seed}, {houses} houses, {summary.seconds:.1f} s)")
     return 0
 
 
 def _show(args: argparse.Namespace) -> int:
-    procedural = _procedural("show")
-    if procedural is None or not hasattr(procedural, "draw_house"):
-        if procedural is not None:
-            print("crossmap world show: crossmap_ros.world.procedural has no draw_house yet", file=sys.stderr)
-        return 2
-    procedural.draw_house(args.world, args.scan, args.out)
+    from crossmap_ros.world.procedural import draw_house
+    from crossmap_ros.world.r2r import load_r2r
+
+    path = None
+    if args.path_id is not None:
+        split_file = args.world / "r2r" / f"R2R_{args.split}.json"
+        episodes = {str(e.path_id): e for e in load_r2r(split_file)}
+        if args.path_id not in episodes:
+            raise ValueError(f"{split_file}: no path_id {args.path_id!r}")
+        episode = episodes[args.path_id]
+        if episode.scan != args.scan:
+            raise ValueError(f"path_id {args.path_id} is in scan {episode.scan}, not {args.scan}")
+        path = list(episode.path)
+    draw_house(args.world, args.scan, args.out, path=path)
     print(f"wrote {args.out}")
     return 0
 
