@@ -45,6 +45,7 @@ class TrainConfig:
     max_steps: int = 15
     """Navigation steps per episode (actions incl. STOP); must not exceed the model's max_actions."""
     eval_every: int = 250
+    eval_batch_size: int = 128
     eval_episodes: int = 0
     """Instructions per split in periodic evaluation (0: all); the final evaluation uses all."""
     checkpoint_every: int = 100
@@ -68,7 +69,8 @@ PRESETS: dict[str, TrainConfig] = {
         model_size="tiny", batch_size=8, updates=20, pretrain_updates=10, max_steps=10,
         eval_every=10, eval_episodes=16, checkpoint_every=5, log_every=1,
     ),
-    "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200),
+    "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200,
+                         eval_episodes=400),
     "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000),
 }
 

@@ -18,24 +18,37 @@ from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.rollout import rollout
 
 
+def _masked_ce(logits: torch.Tensor, targets: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    return F.cross_entropy(logits[valid], targets[valid])
+
+
 def action_loss(model: nn.Module, rec: StepRecord, data: InstructionDataset, rows: np.ndarray,
-                device: torch.device) -> tuple[torch.Tensor, object, torch.Tensor]:
-    """Mean cross-entropy over valid steps; also returns the batch and targets for extra losses."""
+                device: torch.device) -> torch.Tensor:
+    """Mean cross-entropy against the teacher over the valid steps of a record."""
     batch = rec.to_batch(*data.text(rows, device), device)
     targets = torch.from_numpy(rec.targets).to(device)
-    logits = model(batch).logits
-    valid = batch.step_mask & (targets != IGNORE)
-    return F.cross_entropy(logits[valid], targets[valid]), batch, targets
+    return _masked_ce(model(batch).logits, targets, batch.step_mask & (targets != IGNORE))
 
 
 def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
                   device: torch.device, mask_prob: float, mask_weight: float,
                   generator: torch.Generator) -> torch.Tensor:
-    """Teacher forcing + (for models that have it) cross-modal path masking."""
+    """Teacher forcing + (for models that have it) cross-modal path masking, in ONE forward.
+
+    The masked forward's action logits still predict every step (a masked history token acts as
+    token dropout), so one pass gives both losses at half the cost of two passes.
+    """
     rec = teacher_forced(env.tables, data, rows, env.max_steps, env.blind)
-    loss, batch, targets = action_loss(model, rec, data, rows, device)
-    if getattr(model, "supports_path_masking", False) and mask_weight > 0:
-        loss = loss + mask_weight * model.masked_path_loss(batch, targets, mask_prob, generator)
+    if not (getattr(model, "supports_path_masking", False) and mask_weight > 0):
+        return action_loss(model, rec, data, rows, device)
+    batch = rec.to_batch(*data.text(rows, device), device)
+    targets = torch.from_numpy(rec.targets).to(device)
+    mask = model.sample_path_mask(batch, targets, mask_prob, generator)
+    out = model(batch, mask_actions=mask)
+    loss = _masked_ce(out.logits, targets, batch.step_mask & (targets != IGNORE))
+    if mask.any():  # position m predicts the masked action a(m-1) = targets[:, m-1]
+        previous = torch.cat([torch.full_like(targets[:, :1], IGNORE), targets[:, :-1]], dim=1)
+        loss = loss + mask_weight * _masked_ce(out.mask_logits, previous, mask)
     return loss
 
 
@@ -44,4 +57,4 @@ def finetune_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
     """Sampled rollout, then teacher cross-entropy at every node it visited."""
     _, rec = rollout(model, env, data, rows, device, sample=True, generator=generator, record=True)
     assert rec is not None
-    return action_loss(model, rec, data, rows, device)[0]
+    return action_loss(model, rec, data, rows, device)

@@ -212,7 +212,7 @@ class Trainer:
         out = {}
         for split, split_rows in rows.items():
             trajectories = policy_trajectories(model, self.env, self.data[split], self.device,
-                                               self.config.batch_size, split_rows, self.info)
+                                               self.config.eval_batch_size, split_rows, self.info)
             summary, _ = score(self.world, split, trajectories)
             out[split] = {"metrics": summary, "trajectories": trajectories}
         return out

@@ -1,0 +1,461 @@
+"""Double back-translation (DBT) of the CMT and the CMS, and the paper's ablations, in one loop.
+
+Variants (Tables 2-3 of the paper), all with the same CMT updates and the same episodes per update:
+  type1  CMT without DBT and without cross-modal path masking
+  type2  CMT without DBT (path masking in pre-training)
+  bt     BT-only: a speaker trained separately on ground truth (raw path features, generation loss
+         only, as in Speaker-Follower) labels the augmentation paths once; the CMT trains type2-style
+         with half of each fine-tuning batch drawn from those pairs
+  dbt    full CMT: mutual pre-training of CMT and CMS on ground truth, then per epoch
+         (1) the CMS learns from the o_a of the CMT's sampled rollouts that reached the goal,
+         (2) CMS instructions for ground-truth train paths with SPICE_approx >= lambda train the CMT,
+         (3) once the CMS's mean validation SPICE_approx passes lambda, it labels augmentation
+             paths (R2R_aug.json) for the next epoch's CMT training.
+SPICE here is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
+
+Output folder:
+  run.json, train.csv (per update), epochs.csv (per epoch: filter counts, CMS and CMT val scores)
+  last/  resumable: cmt/ and speaker/ (safetensors + JSON), dbt_state.json (counters, pools, RNG)
+  cmt/   the final policy (`crossmap eval --checkpoint`); cmt/speaker/ its speaker (`crossmap describe`)
+  results.json  final CMT metrics and speaker text scores on fixed val subsets
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint
+from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.speaker import CrossMapSpeaker
+from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
+from crossmap_ros.train.config import TrainConfig, build_model, model_config
+from crossmap_ros.train.curves import CsvLog
+from crossmap_ros.train.data import IGNORE, InstructionDataset, StepRecord, epoch_batches
+from crossmap_ros.train.dbt_data import (
+    Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
+    synthetic_dataset,
+)
+from crossmap_ros.train.env import NavEnv, WorldTables
+from crossmap_ros.train.evaluate import policy_trajectories, score
+from crossmap_ros.train.losses import finetune_loss, pretrain_loss
+from crossmap_ros.train.rollout import rollout
+from crossmap_ros.train.speaker_training import (
+    CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
+    mode_for, one_item_per_path, path_record, speaker_batch, speaker_config,
+    speaker_update,
+)
+from crossmap_ros.world.world import World
+
+VARIANTS = ("type1", "type2", "bt", "dbt")
+VAL_SPLITS = ("val_seen", "val_unseen")
+EVAL_SEED = 0
+"""Evaluation subsets are drawn with this fixed seed, so every variant and seed is scored alike."""
+TRAIN_FIELDS = ("update", "phase", "cmt_loss", "speaker_loss", "rollout_success", "speaker_rows",
+                "synthetic_rows", "train_seconds")
+EPOCH_FIELDS = ("epoch", "update", "gt_generated", "gt_passed", "gt_spice_mean", "aug_labeled",
+                "aug_enabled_next", "cms_val_seen_SPICE", "cms_val_unseen_SPICE", "cms_val_seen_BLEU4",
+                "cms_val_unseen_BLEU4", "cmt_val_seen_SR", "cmt_val_unseen_SR", "train_seconds")
+
+
+@dataclass
+class DBTConfig:
+    """One DBT/ablation run; `updates` = pretrain_updates + epochs * epoch_updates CMT updates."""
+
+    variant: str = "dbt"
+    model_size: str = "small"
+    speaker_size: str = "small"
+    batch_size: int = 32
+    speaker_batch_size: int = 32
+    lr: float = 5e-4
+    betas: tuple[float, float] = (0.99, 0.9)
+    grad_clip: float = 5.0
+    pretrain_updates: int = 300
+    epochs: int = 4
+    epoch_updates: int = 150
+    mask_prob: float = 0.15
+    lam: float = 20.0
+    """SPICE_approx threshold on 0..100 (the paper's lambda = 20)."""
+    gt_paths_per_epoch: int = 128
+    """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
+    aug_paths_per_epoch: int = 256
+    """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
+    bt_speaker_updates: int = 0
+    """Updates of BT-only's separate speaker (0: as many as the CMS gets in DBT)."""
+    max_steps: int = 15
+    eval_episodes: int = 200
+    """Instructions per val split for per-epoch CMT evaluation."""
+    eval_paths: int = 100
+    """Paths per val split for per-epoch speaker evaluation (greedy decoding)."""
+    final_episodes: int = 600
+    final_paths: int = 200
+    success_radius: float = 3.0
+    checkpoint_every: int = 50
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown variant {self.variant!r}; choose from {VARIANTS}")
+        if self.epochs < 0 or self.epoch_updates <= 0 or self.pretrain_updates < 0:
+            raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
+
+    @property
+    def updates(self) -> int:
+        return self.pretrain_updates + self.epochs * self.epoch_updates
+
+    @property
+    def speaker_updates_total(self) -> int:
+        return self.bt_speaker_updates or self.updates
+
+    def epoch_of(self, update: int) -> int:
+        """0 during pre-training, then 1..epochs."""
+        if update < self.pretrain_updates:
+            return 0
+        return 1 + (update - self.pretrain_updates) // self.epoch_updates
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DBTConfig:
+        return cls(**{**data, "betas": tuple(data["betas"])})
+
+
+DBT_PRESETS: dict[str, DBTConfig] = {
+    "tiny": DBTConfig(model_size="tiny", speaker_size="tiny", batch_size=6, speaker_batch_size=6,
+                      pretrain_updates=4, epochs=2, epoch_updates=3, gt_paths_per_epoch=6,
+                      aug_paths_per_epoch=6, max_steps=8, eval_episodes=8, eval_paths=4,
+                      final_episodes=8, final_paths=4, checkpoint_every=2, lam=0.0),
+    "ablation": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=60, epochs=3,
+                          epoch_updates=30, gt_paths_per_epoch=64, aug_paths_per_epoch=128,
+                          eval_episodes=100, eval_paths=48, final_episodes=300, final_paths=100,
+                          checkpoint_every=30),
+    "small": DBTConfig(),
+}
+
+
+def dbt_preset(name: str, **overrides: Any) -> DBTConfig:
+    if name not in DBT_PRESETS:
+        raise ValueError(f"unknown DBT config {name!r}; choose from {sorted(DBT_PRESETS)}")
+    return dataclasses.replace(DBT_PRESETS[name], **overrides)
+
+
+@dataclass
+class DBTState:
+    """Everything besides weights that a resumed run needs (JSON)."""
+
+    update: int = 0
+    speaker_steps: int = 0
+    """Speaker optimizer updates so far (alternation of causal/bidirectional masking)."""
+    epoch_prepared: int = 0
+    aug_enabled: bool = False
+    gt_pool: list[dict] = field(default_factory=list)
+    aug_pool: list[dict] = field(default_factory=list)
+    epoch_info: dict[str, Any] = field(default_factory=dict)
+    train_seconds: float = 0.0
+    speaker_seconds: float = 0.0
+    """Time of BT-only's separate speaker training and labeling (outside the CMT loop)."""
+
+
+class DBTRun:
+    """One run of a variant; `run()` trains (or resumes), checkpoints and writes results."""
+
+    def __init__(self, config: DBTConfig, world: Path, out: Path, device: str = "cpu",
+                 resume: bool = False, max_minutes: float | None = None, progress: bool = True,
+                 threads: int = 1) -> None:
+        torch.set_num_threads(threads)
+        self.config, self.out, self.resume, self.max_minutes, self.progress = config, Path(out), resume, max_minutes, progress
+        self.world_dir = Path(world)
+        self.device = torch.device(device)
+        self.world = World.load(world)
+        self.tables = WorldTables.build(self.world)
+        self.tokenizer = InstructionTokenizer()
+        self.data = {s: InstructionDataset.build(self.world.split(s), self.tokenizer)
+                     for s in ("train", *VAL_SPLITS)}
+        self.aug_episodes = self.world.splits.get("aug", [])
+        self.env = NavEnv(self.tables, config.max_steps)
+        c = config
+        self.cmt_config = model_config("cmt", TrainConfig(model_size=c.model_size, max_steps=c.max_steps),
+                                       self.tables.feature_dim)
+        torch.manual_seed(c.seed)
+        self.cmt = build_model("cmt", self.cmt_config).to(self.device)
+        self.cmt_opt = torch.optim.Adam([p for p in self.cmt.parameters() if p.requires_grad],
+                                        lr=c.lr, betas=c.betas)
+        self.features: PathFeatures | None = None
+        self.speaker: CrossMapSpeaker | None = None
+        if c.variant in ("dbt", "bt"):
+            self.features = CMTPathFeatures(self.cmt) if c.variant == "dbt" else RawPathFeatures()
+            dim = self.cmt_config.hidden if c.variant == "dbt" else self.tables.feature_dim + 5
+            self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
+            self.speaker_opt = torch.optim.Adam(
+                [p for p in self.speaker.parameters() if p.requires_grad], lr=c.lr, betas=c.betas)
+        torch.manual_seed(c.seed * 1000 + 1)
+        self.generator = torch.Generator().manual_seed(c.seed * 1000 + 7)
+        self.state = DBTState()
+        self.synthetic: InstructionDataset | None = None
+        self.eval_rows = {s: choose(len(self.data[s]), c.eval_episodes, [EVAL_SEED, 1]) for s in VAL_SPLITS}
+
+    # ----- lifecycle -------------------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        self.out.mkdir(parents=True, exist_ok=True)
+        if self.resume and (self.out / "last" / "dbt_state.json").is_file():
+            self._load()
+        else:
+            for name in ("train.csv", "epochs.csv", "results.json"):
+                (self.out / name).unlink(missing_ok=True)
+            run = {"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
+                   "world": str(self.world_dir.resolve())}
+            (self.out / "run.json").write_text(json.dumps(run, indent=1))
+        self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS)
+        self.epoch_log = CsvLog(self.out / "epochs.csv", EPOCH_FIELDS)
+        finished = self._loop()
+        return self._finish() if finished else {}
+
+    def _loop(self) -> bool:
+        """Train until done or out of time; True when all updates ran."""
+        c, s = self.config, self.state
+        start = time.monotonic()
+        if c.variant == "bt":
+            self._separate_speaker()
+        bar = tqdm(total=c.updates, initial=s.update, desc=f"dbt:{c.variant}", mininterval=5.0,
+                   disable=not self.progress)
+        while s.update < c.updates:
+            epoch = c.epoch_of(s.update)
+            if epoch >= 1 and s.epoch_prepared < epoch:
+                self._prepare_epoch(epoch)
+            tic = time.perf_counter()
+            row = self._pretrain_step() if epoch == 0 else self._finetune_step()
+            s.update += 1
+            s.train_seconds += time.perf_counter() - tic
+            self.train_log.append({**row, "update": s.update, "train_seconds": f"{s.train_seconds:.1f}"})
+            bar.update(1)
+            bar.set_postfix(epoch=epoch, loss=row["cmt_loss"])
+            epoch_end = s.update >= c.pretrain_updates and (s.update - c.pretrain_updates) % c.epoch_updates == 0
+            if epoch_end:
+                self._end_epoch(epoch)
+            out_of_time = self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
+            if epoch_end or s.update % c.checkpoint_every == 0 or out_of_time:
+                self._checkpoint()
+            if out_of_time and s.update < c.updates:
+                bar.close()
+                return False
+        bar.close()
+        return True
+
+    # ----- steps -----------------------------------------------------------------------------
+    def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), self.config.grad_clip)
+        optimizer.step()
+        return float(loss.item())
+
+    def _speaker_on(self, batch) -> float:
+        assert self.speaker is not None
+        bidirectional = self.config.variant == "dbt"
+        loss = speaker_update(self.speaker, self.speaker_opt, batch,
+                              mode_for(self.state.speaker_steps, bidirectional), self.generator,
+                              self.config.grad_clip)
+        self.state.speaker_steps += 1
+        return loss
+
+    def _pretrain_step(self) -> dict[str, Any]:
+        """Teacher forcing (+ path masking unless type1); DBT also trains the CMS on the GT paths."""
+        c, train = self.config, self.data["train"]
+        rows = epoch_batches(len(train), c.batch_size, self.state.update, c.seed)
+        self.cmt.train()
+        loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
+                             0.0 if c.variant == "type1" else 1.0, self.generator)
+        row = {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
+        if c.variant == "dbt":
+            batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
+                                  train, rows, self.device)
+            row.update(speaker_loss=f"{self._speaker_on(batch):.4f}", speaker_rows=len(rows))
+        return row
+
+    def _replay_loss(self, rec: StepRecord, data: InstructionDataset, rows: np.ndarray) -> torch.Tensor:
+        """Teacher cross-entropy at every node a recorded rollout visited (one batched forward)."""
+        batch = rec.to_batch(*data.text(rows, self.device), self.device)
+        targets = torch.from_numpy(rec.targets).to(self.device)
+        valid = batch.step_mask & (targets != IGNORE)
+        return torch.nn.functional.cross_entropy(self.cmt(batch).logits[valid], targets[valid])
+
+    def _finetune_step(self) -> dict[str, Any]:
+        """Sampled rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes."""
+        c, s, train = self.config, self.state, self.data["train"]
+        syn = self.synthetic
+        n_syn = c.batch_size // 2 if syn is not None else 0
+        n_gt = c.batch_size - n_syn
+        rows = epoch_batches(len(train), n_gt, s.update, c.seed)
+        self.cmt.train()
+        trajectories, rec = rollout(self.cmt, self.env, train, rows, self.device, sample=True,
+                                    generator=self.generator, record=True)
+        loss = self._replay_loss(rec, train, rows) * (n_gt / c.batch_size)
+        if syn is not None:
+            syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
+            loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device,
+                                        self.generator) * (n_syn / c.batch_size)
+        row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
+                               "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
+        goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]
+        ok = success_mask(self.tables, trajectories, goals, c.success_radius)
+        row["rollout_success"] = int(ok.sum())
+        if c.variant == "dbt" and ok.any():
+            batch = speaker_batch(self.features, rec, train, rows, self.device)
+            keep = torch.from_numpy(np.flatnonzero(ok)).to(self.device)
+            row.update(speaker_loss=f"{self._speaker_on(batch.take(keep)):.4f}", speaker_rows=int(ok.sum()))
+        return row
+
+    # ----- speaker-generated data ------------------------------------------------------------
+    def _label(self, episodes: list, prefix: str) -> list[Synthetic]:
+        """Greedy speaker instructions for unlabeled paths."""
+        if not episodes:
+            return []
+        data = paths_dataset(episodes)
+        rows = np.arange(len(episodes))
+        texts = describe_items(self.speaker, self.features, self.tokenizer, self.tables, data, rows,
+                               self.config.max_steps, self.device)
+        return label_pairs(episodes, texts, prefix)
+
+    def _prepare_epoch(self, epoch: int) -> None:
+        """DBT (2) and (3) at the start of an epoch: the synthetic pairs the CMT trains on."""
+        c, s = self.config, self.state
+        info: dict[str, Any] = {"gt_generated": 0, "gt_passed": 0, "gt_spice_mean": "", "aug_labeled": 0}
+        if c.variant == "dbt":
+            train = self.data["train"]
+            path_rows, refs = one_item_per_path(train)
+            rows = path_rows[choose(len(path_rows), c.gt_paths_per_epoch, [c.seed, epoch, 2])]
+            texts = describe_items(self.speaker, self.features, self.tokenizer, self.tables, train, rows,
+                                   c.max_steps, self.device)
+            keys = [str(train.items[r].episode.path_id) for r in rows]
+            passed, scores = spice_filter(dict(zip(keys, texts)), {k: refs[k] for k in keys}, c.lam)
+            chosen = set(passed)
+            episodes = [train.items[r].episode for r, k in zip(rows, keys) if k in chosen]
+            s.gt_pool = [p.to_json() for p in label_pairs(episodes, [t for t, k in zip(texts, keys) if k in chosen], "gt")]
+            s.aug_pool = []
+            if s.aug_enabled:
+                idx = choose(len(self.aug_episodes), c.aug_paths_per_epoch, [c.seed, epoch, 3])
+                s.aug_pool = [p.to_json() for p in self._label([self.aug_episodes[i] for i in idx], "aug")]
+            info.update(gt_generated=len(rows), gt_passed=len(passed),
+                        gt_spice_mean=f"{np.mean(list(scores.values())):.2f}", aug_labeled=len(s.aug_pool))
+        elif c.variant == "bt":
+            info["aug_labeled"] = len(s.aug_pool)
+        s.epoch_info = info
+        s.epoch_prepared = epoch
+        self._build_synthetic()
+
+    def _build_synthetic(self) -> None:
+        pairs = [Synthetic(**p) for p in self.state.gt_pool + self.state.aug_pool]
+        self.synthetic = synthetic_dataset(pairs, self.tokenizer)
+
+    def _separate_speaker(self) -> None:
+        """BT-only: train the speaker on ground truth alone, then label the augmentation once."""
+        c, s, train = self.config, self.state, self.data["train"]
+        if s.speaker_steps >= c.speaker_updates_total and s.aug_pool:
+            return
+        tic = time.perf_counter()
+        bar = tqdm(total=c.speaker_updates_total, initial=s.speaker_steps, desc="bt:speaker",
+                   mininterval=5.0, disable=not self.progress)
+        while s.speaker_steps < c.speaker_updates_total:
+            rows = epoch_batches(len(train), c.speaker_batch_size, s.speaker_steps, c.seed + 17)
+            batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
+                                  train, rows, self.device)
+            self._speaker_on(batch)
+            bar.update(1)
+        bar.close()
+        idx = choose(len(self.aug_episodes), c.aug_paths_per_epoch * c.epochs, [c.seed, 0, 3])
+        s.aug_pool = [p.to_json() for p in self._label([self.aug_episodes[i] for i in idx], "aug")]
+        s.speaker_seconds += time.perf_counter() - tic
+        self._checkpoint()
+
+    # ----- evaluation ------------------------------------------------------------------------
+    def _cmt_scores(self, rows: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+        out = {}
+        for split, split_rows in rows.items():
+            traj = policy_trajectories(self.cmt, self.env, self.data[split], self.device,
+                                       self.config.batch_size * 2, split_rows)
+            out[split] = score(self.world, split, traj)[0]
+        return out
+
+    def _speaker_scores(self, paths: int) -> dict[str, dict[str, float]]:
+        if self.speaker is None:
+            return {}
+        return {split: evaluate_speaker(self.speaker, self.features, self.tokenizer, self.tables,
+                                        self.data[split], self.config.max_steps, self.device,
+                                        paths, seed=EVAL_SEED)[0] for split in VAL_SPLITS}
+
+    def _end_epoch(self, epoch: int) -> None:
+        """Log the epoch's counts and val scores; DBT decides whether to label augmentation next."""
+        c, s = self.config, self.state
+        nav = self._cmt_scores(self.eval_rows)
+        text = self._speaker_scores(c.eval_paths)
+        if c.variant == "dbt":
+            mean_spice = float(np.mean([text[sp]["SPICE_approx_100"] for sp in VAL_SPLITS]))
+            s.aug_enabled = augmentation_allowed(mean_spice, c.lam)
+        row = {"epoch": epoch, "update": s.update, **s.epoch_info, "aug_enabled_next": int(s.aug_enabled),
+               "train_seconds": f"{s.train_seconds:.1f}"}
+        for split in VAL_SPLITS:
+            row[f"cmt_{split}_SR"] = f"{nav[split]['SR']:.4f}"
+            if text:
+                row[f"cms_{split}_SPICE"] = f"{text[split]['SPICE_approx_100']:.2f}"
+                row[f"cms_{split}_BLEU4"] = f"{text[split]['BLEU-4']:.4f}"
+        self.epoch_log.append(row)
+
+    def _finish(self) -> dict[str, Any]:
+        """Export the policy (+ speaker) and score them on the fixed final subsets."""
+        c, s = self.config, self.state
+        policy = self.out / "cmt"
+        save_policy(policy, self.cmt, {"update": s.update, "ablation": "none", "max_steps": c.max_steps,
+                                       "variant": c.variant})
+        if self.speaker is not None:
+            save_checkpoint(policy / "speaker", self.speaker, trainer_state={
+                "features": "cmt_o_a" if c.variant == "dbt" else "raw_actions", "variant": c.variant})
+        rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
+        results = {
+            "variant": c.variant, "seed": c.seed, "updates": s.update,
+            "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
+            "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
+        }
+        (self.out / "results.json").write_text(json.dumps(results, indent=1))
+        return results
+
+    # ----- checkpoints -----------------------------------------------------------------------
+    def _checkpoint(self) -> None:
+        """Write last/ atomically: both models + optimizers, counters, pools and RNG states."""
+        tmp = self.out / "last.tmp"
+        save_checkpoint(tmp / "cmt", self.cmt, self.cmt_opt)
+        if self.speaker is not None:
+            save_checkpoint(tmp / "speaker", self.speaker, self.speaker_opt)
+        state = {"state": dataclasses.asdict(self.state), "rng": rng_state(self.generator)}
+        (tmp / "dbt_state.json").write_text(json.dumps(state))
+        _replace_dir(tmp, self.out / "last")
+
+    def _load(self) -> None:
+        last = self.out / "last"
+        self.cmt.load_state_dict(load_model(last / "cmt", self.device).state_dict())
+        load_optimizer_state(last / "cmt", self.cmt_opt, self.device)
+        if self.speaker is not None:
+            self.speaker.load_state_dict(load_model(last / "speaker", self.device).state_dict())
+            load_optimizer_state(last / "speaker", self.speaker_opt, self.device)
+        saved = json.loads((last / "dbt_state.json").read_text())
+        self.state = DBTState(**saved["state"])
+        set_rng_state(saved["rng"], self.generator)
+        for name in ("train.csv", "epochs.csv"):
+            path = self.out / name
+            if path.exists():
+                CsvLog(path, TRAIN_FIELDS if name == "train.csv" else EPOCH_FIELDS).truncate_after(self.state.update)
+        if self.state.epoch_prepared:
+            self._build_synthetic()
+
+
+def load_dbt_config(out: Path) -> DBTConfig:
+    """The config of an existing DBT run folder (for --resume)."""
+    return DBTConfig.from_dict(json.loads((Path(out) / "run.json").read_text())["dbt_config"])

@@ -1,0 +1,91 @@
+"""The data decisions of double back-translation, kept small and pure so tests can pin them down.
+
+- `success_mask`: which rollouts reached the goal (the CMS learns only from those).
+- `spice_filter`: which generated instructions score SPICE_approx >= lambda (0..100) against the
+  path's human instructions (only those train the CMT).
+- `augmentation_allowed`: the CMS labels unlabeled paths only once its mean validation
+  SPICE_approx passes lambda.
+- `Synthetic`: generated (path, instruction) pairs as JSON-able rows and as an InstructionDataset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from crossmap_ros.eval.spice_approx import spice_approx
+from crossmap_ros.model.config import MAX_TOKENS
+from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.train.data import InstructionDataset
+from crossmap_ros.train.env import WorldTables
+from crossmap_ros.world.r2r import Episode, InstructionItem
+
+
+def success_mask(tables: WorldTables, trajectories: Sequence[dict], goals: Sequence[tuple[str, str]],
+                 radius: float = 3.0) -> np.ndarray:
+    """(B,) bool: the trajectory's final node lies within `radius` metres (shortest path) of its goal."""
+    finals = np.asarray([tables.index[(scan, traj["trajectory"][-1][0])]
+                         for traj, (scan, _) in zip(trajectories, goals)], dtype=np.int64)
+    goal_ids = np.asarray([tables.index[g] for g in goals], dtype=np.int64)
+    return tables.distances(finals, goal_ids) < radius
+
+
+def spice_filter(candidates: Mapping[str, str], references: Mapping[str, Sequence[str]],
+                 lam: float) -> tuple[list[str], dict[str, float]]:
+    """Keys whose SPICE_approx (0..100) is >= lam, and every key's score."""
+    if not candidates:
+        return [], {}
+    result = spice_approx(candidates, references)
+    scores = {k: 100.0 * v for k, v in result.per_item.items()}
+    return [k for k, s in scores.items() if s >= lam], scores
+
+
+def augmentation_allowed(val_spice_100: float, lam: float) -> bool:
+    """Step (3) of DBT: the speaker's mean validation SPICE_approx must pass lambda."""
+    return val_spice_100 >= lam
+
+
+@dataclass
+class Synthetic:
+    """One generated training pair: a path of `scan` and the speaker's instruction for it."""
+
+    path_id: str
+    scan: str
+    path: list[str]
+    heading: float
+    instruction: str
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    def episode(self) -> Episode:
+        return Episode(self.path_id, self.scan, list(self.path), self.heading, 0.0, [self.instruction])
+
+
+def synthetic_dataset(pairs: Sequence[Synthetic], tokenizer: InstructionTokenizer) -> InstructionDataset | None:
+    """The pairs as a training dataset (None when there are none)."""
+    if not pairs:
+        return None
+    return InstructionDataset.build([p.episode() for p in pairs], tokenizer)
+
+
+def paths_dataset(episodes: Sequence[Episode]) -> InstructionDataset:
+    """Unlabeled paths as dataset items with blank text: enough to walk them teacher-forced."""
+    items = [InstructionItem(f"{ep.path_id}_0", ep, "") for ep in episodes]
+    ids = np.zeros((len(items), MAX_TOKENS), dtype=np.int64)
+    return InstructionDataset(items, ids, np.zeros_like(ids, dtype=bool))
+
+
+def label_pairs(episodes: Sequence[Episode], texts: Sequence[str], prefix: str) -> list[Synthetic]:
+    """Generated instructions attached to their paths (path ids prefixed to stay unique)."""
+    return [Synthetic(f"{prefix}{ep.path_id}", ep.scan, list(ep.path), float(ep.heading), text)
+            for ep, text in zip(episodes, texts)]
+
+
+def choose(n: int, k: int, seed: Sequence[int]) -> np.ndarray:
+    """k distinct indices of range(n), reproducible from `seed` (all of them when k >= n)."""
+    if k >= n:
+        return np.arange(n)
+    return np.sort(np.random.default_rng(list(seed)).choice(n, k, replace=False))
