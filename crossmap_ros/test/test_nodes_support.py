@@ -56,6 +56,35 @@ def write_tiny_world(root: Path, feature_dim: int = FEATURE_DIM) -> Path:
     return root
 
 
+def write_checkpoint(directory: Path, behaviour: str = "walk", view_dim: int = FEATURE_DIM,
+                     seed: int = 0) -> Path:
+    """A tiny untrained CMT saved with model/checkpoint.py, its STOP score biased for test determinism.
+
+    `walk`: the final LayerNorm emits a constant vector v, candidate keys get +10 v and STOP -v, so
+    every step moves (which edge still depends on the random weights and the features); `stop`:
+    the reverse, so the first step stops. `random`: untouched random weights.
+    """
+    import torch
+
+    from crossmap_ros.model.checkpoint import save_checkpoint
+    from crossmap_ros.model.cmt import CrossMapTransformer
+    from crossmap_ros.model.config import CMTConfig
+
+    torch.manual_seed(seed)
+    config = CMTConfig(view_dim=view_dim, hidden=32, heads=2, ff_dim=64, layers=1, word_dim=32,
+                       pretrained_words=False, max_actions=12, dropout=0.0, env_dropout=0.0)
+    model = CrossMapTransformer(config)
+    if behaviour != "random":
+        sign = {"walk": 1.0, "stop": -1.0}[behaviour]
+        with torch.no_grad():
+            v = torch.randn(config.hidden)
+            model.action_ln.weight.zero_()
+            model.action_ln.bias.copy_(v)
+            model.cand_in.bias.copy_(10.0 * sign * v)
+            model.stop.copy_(-sign * v)
+    return save_checkpoint(directory, model)
+
+
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0, period_s: float = 0.05) -> bool:
     """Poll `predicate` until it holds or `timeout_s` passes."""
     deadline = time.monotonic() + timeout_s

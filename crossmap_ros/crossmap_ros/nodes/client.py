@@ -16,12 +16,13 @@ import rclpy
 from crossmap_interfaces.action import FollowInstruction
 from crossmap_interfaces.msg import NavigatedPath, Panorama, Waypoint
 from crossmap_interfaces.srv import DescribePath, GetAdjacentEdges, ResetRobot
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 from std_msgs.msg import String
 
-from crossmap_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, PANORAMA_QOS
+from crossmap_ros.nodes.common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, PANORAMA_QOS
 
 Feedback = FollowInstruction.Feedback
 FeedbackCallback = Callable[[Feedback], None]
@@ -52,9 +53,12 @@ class CrossMapClient:
         self.panoramas: list[Panorama] = []
         self.waypoints: list[Waypoint] = []
         self.paths: list[NavigatedPath] = []
+        self.diagnostics: list[DiagnosticStatus] = []
+        self._navigator_name = navigator
         self.node.create_subscription(Panorama, panorama_topic, self._keep(self.panoramas), PANORAMA_QOS)
         self.node.create_subscription(Waypoint, waypoint_topic, self._keep(self.waypoints), COMMAND_QOS)
         self.node.create_subscription(NavigatedPath, f"{navigator}/path", self._keep(self.paths), LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
@@ -128,6 +132,14 @@ class CrossMapClient:
         with self._lock:
             return self._lock.wait_for(predicate, timeout=timeout_s)
 
+    def navigator_value(self, key: str) -> str | None:
+        """A value from the navigator's latest diagnostics status (None before the first one)."""
+        with self._lock:
+            for status in reversed(self.diagnostics):
+                if status.hardware_id == self._navigator_name:
+                    return next((kv.value for kv in status.values if kv.key == key), None)
+        return None
+
     def close(self) -> None:
         """Stop spinning and release the node and context."""
         self._executor.shutdown(timeout_sec=2.0)
@@ -165,6 +177,12 @@ class CrossMapClient:
                 raise ServerUnavailable(f"no subscriber on {publisher.topic_name} after {timeout_s:.0f} s")
             time.sleep(0.02)
         publisher.publish(msg)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            self.diagnostics.extend(msg.status)
+            del self.diagnostics[:-100]
+            self._lock.notify_all()
 
     def _call(self, client: Any, request: Any, timeout_s: float) -> Any:
         """Call a service, waiting for it and resending if an answer is lost to discovery."""

@@ -72,11 +72,13 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
         print(f"[FATAL] {error}", file=sys.stderr)
         return 1
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        for node in reversed(nodes):
+        # Nodes release their blocked callbacks first: the executor's shutdown waits for them.
+        for node in nodes:
             close = getattr(node, "close", None)
             if callable(close):
                 close()
+        executor.shutdown(timeout_sec=2.0)
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

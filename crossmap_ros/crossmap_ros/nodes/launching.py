@@ -18,6 +18,9 @@ from typing import IO
 
 ParamValue = str | int | float | bool
 NODE_NAMES = ("map_server", "navigator", "speaker", "bringup")
+# -P: keep the working directory off sys.path; run from the repository root, the `crossmap_ros/`
+# package folder there would otherwise shadow the installed Python package.
+_SAFE_PATH = ["-P"] if sys.version_info >= (3, 11) else []
 
 
 def ros_args(params: Mapping[str, ParamValue] | None = None, params_file: str | Path | None = None,
@@ -57,7 +60,7 @@ class NodeProcess:
         self.log_path = Path(log_path) if log_path is not None else None
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
         self._log: IO[bytes] | None = open(self.log_path, "wb") if self.log_path else None
-        command = [sys.executable, "-m", f"crossmap_ros.nodes.{name}",
+        command = [sys.executable, *_SAFE_PATH, "-m", f"crossmap_ros.nodes.{name}",
                    *ros_args(params, params_file, log_level, namespace)]
         self.process = subprocess.Popen(
             command, env=env, start_new_session=True,

@@ -1,0 +1,418 @@
+"""navigator: follows a natural-language instruction with the CrossMap Transformer, one waypoint a step.
+
+Per step: take the latest valid panorama (the robot's node), query the edges leaving that node,
+run one NavigationPolicy step, publish the chosen neighbour on /next_waypoint and wait for the
+map server's panorama of that neighbour; until STOP, the step limit, cancel, pre-emption or an
+error. Instructions come from the FollowInstruction action or from /nav_instruction.
+
+Runs execute one at a time on a worker thread owned by this node (the policy is not thread-safe
+and a step blocks on service answers that the executor's threads deliver).
+
+Pre-emption rule: the newest valid instruction wins. A new goal or /nav_instruction message ends
+the running one at its next step boundary (a waypoint already sent is driven to its node first),
+with reason PREEMPTED; a queued instruction that never started is replaced the same way. Invalid
+instructions (empty or whitespace) are rejected and pre-empt nothing. Cancel also takes effect at
+the next step boundary.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from crossmap_interfaces.action import FollowInstruction
+from crossmap_interfaces.msg import Edge, NavigatedPath, Panorama, Waypoint
+from crossmap_interfaces.srv import GetAdjacentEdges
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action.server import ServerGoalHandle
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from crossmap_ros.nodes.common import (
+    COMMAND_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    MAP_FRAME,
+    PANORAMA_QOS,
+    declare,
+    spin_nodes,
+)
+
+Result = FollowInstruction.Result
+NUM_VIEWS = 36
+_POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
+
+
+class _RunEnded(Exception):
+    """Ends a run early with a result reason and message."""
+
+    def __init__(self, reason: int, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+        self.message = message
+
+
+@dataclass
+class _Run:
+    """One instruction being (or waiting to be) followed."""
+
+    goal_id: str
+    instruction: str
+    max_steps: int
+    goal_handle: ServerGoalHandle | None = None
+    preempted: bool = False
+    done: threading.Event = field(default_factory=threading.Event)
+    finished: bool = False  # claimed by the first _finish (worker, pre-emption or shutdown)
+    result: Any = None
+    path: list[str] = field(default_factory=list)
+    length: float = 0.0  # metres driven
+
+    @property
+    def cancel_requested(self) -> bool:
+        return self.goal_handle is not None and self.goal_handle.is_cancel_requested
+
+
+@dataclass
+class _PanoramaState:
+    """The latest valid panorama, counted so a run can tell a new arrival from an old message."""
+
+    count: int = 0
+    node_id: str = ""
+    heading: float = 0.0
+    features: np.ndarray | None = None
+    rejection: str = ""  # why the last rejected panorama was rejected
+
+
+class Navigator(Node):
+    """CMT instruction follower: action server, instruction topic, waypoint publisher, diagnostics."""
+
+    def __init__(self) -> None:
+        super().__init__("navigator")
+        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (config.json + model.safetensors).")
+        self._device = declare(self, "device", "cpu", "Torch device for the policy: cpu, cuda, cuda:1, ...")
+        threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).")
+        self._max_steps = declare(self, "max_steps", 15, "Step limit per instruction when a goal gives 0.")
+        self._service_timeout = declare(self, "service_timeout_s", 3.0, "Wait for the edges service (and its answer) [s].")
+        self._arrival_timeout = declare(self, "arrival_timeout_s", 10.0, "Wait for the panorama of a waypoint's node [s].")
+        edges_service = declare(self, "edges_service", "/map_server/get_adjacent_edges", "GetAdjacentEdges service of the map server.")
+        panorama_topic = declare(self, "panorama_topic", "/panorama", "Panorama input topic.")
+        waypoint_topic = declare(self, "waypoint_topic", "/next_waypoint", "Waypoint output topic.")
+        instruction_topic = declare(self, "instruction_topic", "/nav_instruction", "Instruction input topic (std_msgs/String).")
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of /diagnostics messages [s].")
+
+        self._policy, self._policy_error = self._load_policy(threads)
+        self._view_dim = self._policy.config.view_dim if self._policy is not None else None
+
+        group = ReentrantCallbackGroup()
+        self._edges = self.create_client(GetAdjacentEdges, edges_service, callback_group=group)
+        self._waypoint_pub = self.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
+        self._path_pub = self.create_publisher(NavigatedPath, "~/path", LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(Panorama, panorama_topic, self._on_panorama, PANORAMA_QOS, callback_group=group)
+        self.create_subscription(String, instruction_topic, self._on_instruction, COMMAND_QOS, callback_group=group)
+        self._action = ActionServer(
+            self, FollowInstruction, "~/follow_instruction", self._execute_goal,
+            goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=group,
+        )
+        self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
+
+        self._lock = threading.Condition()
+        self._pano = _PanoramaState()
+        self._pending: _Run | None = None
+        self._active: _Run | None = None
+        self._last_outcome = "none yet"
+        self._topic_runs = 0
+        self._closing = False
+        self._worker = threading.Thread(target=self._work, name="navigator-runs", daemon=True)
+        self._worker.start()
+        if self._policy is not None:
+            self.get_logger().info(
+                f"policy from {self._checkpoint} on {self._device} (view_dim {self._view_dim}); "
+                f"edges via {edges_service}"
+            )
+
+    def _load_policy(self, threads: int) -> tuple[Any, str]:
+        """The policy, or None and the reason: the node keeps serving and answers goals with it."""
+        if not self._checkpoint:
+            message = "parameter 'checkpoint' is empty: no policy to navigate with"
+        else:
+            try:
+                import torch
+
+                from crossmap_ros.model.inference import NavigationPolicy
+
+                if threads > 0:
+                    torch.set_num_threads(threads)
+                return NavigationPolicy.from_checkpoint(self._checkpoint, self._device), ""
+            except (OSError, ValueError, KeyError, RuntimeError) as error:
+                message = f"cannot load checkpoint {self._checkpoint}: {error}"
+        self.get_logger().error(message)
+        return None, message
+
+    # -- inputs ------------------------------------------------------------------------------------
+    def _on_panorama(self, msg: Panorama) -> None:
+        reason = self._panorama_problem(msg)
+        with self._lock:
+            if reason:
+                self._pano.rejection = f"panorama of node {msg.node_id!r} rejected: {reason}"
+                self.get_logger().error(self._pano.rejection)
+                return
+            features = np.asarray(msg.features, dtype=np.float32).reshape(NUM_VIEWS, msg.feature_dim)
+            self._pano = _PanoramaState(self._pano.count + 1, msg.node_id, msg.robot_heading, features)
+            self._lock.notify_all()
+
+    def _panorama_problem(self, msg: Panorama) -> str:
+        if not msg.node_id:
+            return "empty node_id"
+        if msg.num_views != NUM_VIEWS:
+            return f"num_views is {msg.num_views}, expected {NUM_VIEWS}"
+        if msg.feature_dim == 0 or len(msg.features) != msg.num_views * msg.feature_dim:
+            return (f"{len(msg.features)} feature values do not fill num_views x feature_dim "
+                    f"= {msg.num_views} x {msg.feature_dim}")
+        if self._view_dim is not None and msg.feature_dim != self._view_dim:
+            return f"feature_dim {msg.feature_dim} does not match the policy's view_dim {self._view_dim}"
+        if not math.isfinite(msg.robot_heading):
+            return f"robot_heading is {msg.robot_heading}"
+        if not np.isfinite(np.asarray(msg.features, dtype=np.float32)).all():
+            return "features contain NaN or inf"
+        return ""
+
+    def _on_instruction(self, msg: String) -> None:
+        problem = _instruction_problem(msg.data)
+        if problem:
+            self.get_logger().error(f"/nav_instruction ignored: {problem}")
+            return
+        self._topic_runs += 1
+        self._submit(_Run(f"topic-{self._topic_runs}", msg.data.strip(), self._max_steps))
+
+    def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
+        problem = _instruction_problem(goal.instruction)
+        if problem:
+            self.get_logger().error(f"goal rejected: {problem}")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
+        """Queue the goal as a run and block this executor thread until the worker has ended it."""
+        request = goal_handle.request
+        run = _Run(bytes(goal_handle.goal_id.uuid).hex()[:8], request.instruction.strip(),
+                   int(request.max_steps) or self._max_steps, goal_handle)
+        self._submit(run)
+        while not run.done.wait(_POLL_S):
+            if self._closing:  # the worker may be gone: never block shutdown on this thread
+                self._finish(run, Result.REASON_ERROR, "navigator shutting down")
+        result = run.result
+        if result.reason == Result.REASON_STOPPED:
+            goal_handle.succeed()
+        elif result.reason == Result.REASON_CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return result
+
+    def _submit(self, run: _Run) -> None:
+        """Apply the pre-emption rule and hand the run to the worker."""
+        with self._lock:
+            replaced, self._pending = self._pending, run
+            if self._active is not None:
+                self._active.preempted = True
+            self._lock.notify_all()
+        self.get_logger().info(f"[{run.goal_id}] instruction: {run.instruction!r} (max {run.max_steps} steps)")
+        if replaced is not None:
+            self._finish(replaced, Result.REASON_PREEMPTED, f"replaced by {run.goal_id} before it started")
+
+    # -- the worker --------------------------------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                self._lock.wait_for(lambda: self._pending is not None or self._closing)
+                if self._closing:
+                    return
+                run, self._pending = self._pending, None
+                self._active = run
+            try:
+                reason, message = self._navigate(run)
+            except _RunEnded as ended:
+                reason, message = ended.reason, ended.message
+            except Exception as error:  # a policy bug must end the run, not the node
+                self.get_logger().error(f"[{run.goal_id}] unexpected error: {error!r}")
+                reason, message = Result.REASON_ERROR, f"unexpected error: {error!r}"
+            with self._lock:
+                self._active = None
+            self._finish(run, reason, message)
+
+    def _navigate(self, run: _Run) -> tuple[int, str]:
+        """Follow one instruction; returns (reason, message) or raises _RunEnded."""
+        from crossmap_ros.model.inference import CandidateEdge
+
+        if self._policy is None:
+            raise _RunEnded(Result.REASON_ERROR, self._policy_error)
+        info = self._policy.reset(run.instruction)
+        notes = ""
+        if info.truncated:
+            notes = " (instruction truncated to its first 40 subwords)"
+            self.get_logger().warning(f"[{run.goal_id}] instruction longer than 40 subwords: truncated")
+        pano = self._wait_panorama(run, lambda p: p.count > 0, "no valid panorama of the robot's node")
+        run.path = [pano.node_id]
+        for step in range(run.max_steps):
+            self._check_interrupts(run)
+            edges = self._adjacent_edges(pano.node_id)
+            decision = self._policy.step(pano.features, pano.heading, [
+                CandidateEdge(e.target_id, e.heading, e.elevation, e.distance) for e in edges])
+            probability = decision.probabilities.get(decision.target_id or "STOP", 1.0)
+            self._feedback(run, step + 1, pano.node_id, decision.target_id or "", probability,
+                           decision.probabilities.get("STOP", 1.0))
+            if decision.stop:
+                if decision.forced:
+                    return Result.REASON_STEP_LIMIT, f"model limit of {step} actions reached{notes}"
+                return Result.REASON_STOPPED, f"stopped at {pano.node_id} after {step} moves{notes}"
+            with self._lock:
+                seen = self._pano.count
+            edge = next(e for e in edges if e.target_id == decision.target_id)
+            self._waypoint_pub.publish(self._waypoint(run, edge))
+            target = edge.target_id
+            pano = self._wait_panorama(
+                run, lambda p, s=seen, t=target: p.count > s and p.node_id == t,
+                f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
+                "(waypoint rejected, or map server down)", interruptible=False,
+            )
+            run.path.append(target)
+            run.length += edge.distance
+        return Result.REASON_STEP_LIMIT, f"step limit of {run.max_steps} reached{notes}"
+
+    def _check_interrupts(self, run: _Run) -> None:
+        if run.cancel_requested:
+            raise _RunEnded(Result.REASON_CANCELED, "canceled by the client")
+        if run.preempted:
+            raise _RunEnded(Result.REASON_PREEMPTED, "pre-empted by a newer instruction")
+        if self._closing:
+            raise _RunEnded(Result.REASON_ERROR, "navigator shutting down")
+
+    def _wait_panorama(self, run: _Run, ready, problem: str, interruptible: bool = True) -> _PanoramaState:
+        """Wait for a panorama satisfying `ready`; while driving, cancel/pre-emption wait for arrival."""
+        deadline = time.monotonic() + self._arrival_timeout
+        with self._lock:
+            while not ready(self._pano):
+                if interruptible:
+                    self._check_interrupts(run)
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self._closing:
+                    extra = f"; last {self._pano.rejection}" if self._pano.rejection else ""
+                    raise _RunEnded(Result.REASON_ERROR, problem + extra)
+                self._lock.wait(min(remaining, _POLL_S))
+            return self._pano
+
+    def _adjacent_edges(self, node_id: str) -> list[Edge]:
+        """Edges leaving `node_id` from the map server; _RunEnded(ERROR) when it is down or fails."""
+        name = self._edges.srv_name
+        if not self._edges.wait_for_service(timeout_sec=self._service_timeout):
+            raise _RunEnded(Result.REASON_ERROR,
+                            f"map server not available: {name} did not appear within {self._service_timeout:.1f} s")
+        done = threading.Event()
+        future = self._edges.call_async(GetAdjacentEdges.Request(node_id=node_id))
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(self._service_timeout):
+            self._edges.remove_pending_request(future)
+            raise _RunEnded(Result.REASON_ERROR, f"map server did not answer {name} within {self._service_timeout:.1f} s")
+        response = future.result()
+        if not response.success:
+            raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
+        return list(response.edges)
+
+    # -- outputs -----------------------------------------------------------------------------------
+    def _waypoint(self, run: _Run, edge: Edge) -> Waypoint:
+        msg = Waypoint(node_id=edge.target_id, position=edge.target_position, goal_id=run.goal_id)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = MAP_FRAME
+        return msg
+
+    def _feedback(self, run: _Run, step: int, current: str, nxt: str, probability: float, stop: float) -> None:
+        self.get_logger().info(f"[{run.goal_id}] step {step}: at {current} -> {nxt or 'STOP'} (p={probability:.2f})")
+        if run.goal_handle is not None:
+            run.goal_handle.publish_feedback(FollowInstruction.Feedback(
+                step=step, current_node_id=current, next_node_id=nxt,
+                probability=float(probability), stop_probability=float(stop)))
+
+    def _finish(self, run: _Run, reason: int, message: str) -> None:
+        """Record the result, publish the path latched, log, and release a waiting goal (once)."""
+        with self._lock:
+            if run.finished:
+                return
+            run.finished = True
+        result = Result(success=reason == Result.REASON_STOPPED, reason=reason, message=message,
+                        path=list(run.path), path_length=run.length)
+        run.result = result
+        if run.path:
+            msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
+                                reason=reason, success=result.success)
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = MAP_FRAME
+            self._path_pub.publish(msg)
+        summary = f"[{run.goal_id}] ended ({_REASONS[reason]}): {message}; path {' -> '.join(run.path) or '-'}"
+        if reason == Result.REASON_ERROR:
+            self.get_logger().error(summary)
+        else:
+            self.get_logger().info(summary)
+        self._last_outcome = f"{run.goal_id}: {_REASONS[reason]}: {message}"
+        run.done.set()
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            active, pano = self._active, self._pano
+        if self._policy is None:
+            level, message = DiagnosticStatus.ERROR, self._policy_error
+        elif pano.rejection and pano.count == 0:
+            level, message = DiagnosticStatus.WARN, pano.rejection
+        elif active is not None:
+            level, message = DiagnosticStatus.OK, f"navigating {active.goal_id}"
+        else:
+            level, message = DiagnosticStatus.OK, "idle"
+        values = {
+            "checkpoint": self._checkpoint, "device": self._device,
+            "instruction": active.instruction if active else "",
+            "steps": str(max(0, len(active.path) - 1)) if active else "0",
+            "robot_node": pano.node_id, "last_outcome": self._last_outcome,
+            "last_panorama_rejection": pano.rejection,
+        }
+        status = DiagnosticStatus(level=level, name="crossmap: navigator", message=message,
+                                  hardware_id=self.get_fully_qualified_name(),
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array_msg = DiagnosticArray(status=[status])
+        array_msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array_msg)
+
+    def close(self) -> None:
+        """Stop the worker (a run in progress ends with an error at its next check) and queued runs."""
+        with self._lock:
+            self._closing = True
+            pending, self._pending = self._pending, None
+            self._lock.notify_all()
+        self._worker.join(timeout=2.0 + _POLL_S)
+        if pending is not None:
+            self._finish(pending, Result.REASON_ERROR, "navigator shutting down")
+
+
+_REASONS = {Result.REASON_STOPPED: "stopped", Result.REASON_STEP_LIMIT: "step limit",
+            Result.REASON_CANCELED: "canceled", Result.REASON_PREEMPTED: "pre-empted",
+            Result.REASON_ERROR: "error"}
+
+
+def _instruction_problem(text: str) -> str:
+    return "empty instruction" if not text.strip() else ""
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script `navigator`."""
+    return spin_nodes([Navigator], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

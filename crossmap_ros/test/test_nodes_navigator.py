@@ -1,0 +1,206 @@
+"""navigator with map_server, both real processes: action, topic, cancel, pre-emption, bad inputs.
+
+The policy is a tiny untrained CMT whose STOP score is biased so that it always moves
+(test_nodes_support.write_checkpoint), which makes the step limit the normal end of a run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
+    EDGES,
+    FEATURE_DIM,
+    SCAN,
+    client,
+    nodes,
+    tiny_world,
+    wait_until,
+    write_checkpoint,
+)
+
+from crossmap_interfaces.action import FollowInstruction  # noqa: E402
+from crossmap_interfaces.msg import Panorama  # noqa: E402
+
+Result = FollowInstruction.Result
+ADJACENT = {frozenset(edge) for edge in EDGES}
+LONG = " ".join(["walk past the sofa and the lamp"] * 8)  # > 40 subwords
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    root = tmp_path_factory.mktemp("checkpoints")
+    return {name: write_checkpoint(root / name, name if name in ("walk", "stop") else "walk",
+                                   view_dim=32 if name == "wide" else FEATURE_DIM)
+            for name in ("walk", "stop", "wide")}
+
+
+MAP_PARAMS = {"scan": SCAN, "start_node": "a", "speed_mps": 8.0}  # 2 m edges take 0.25 s
+
+
+@pytest.fixture(scope="module")
+def stack(nodes, tiny_world, checkpoints, client):
+    """map_server + navigator; the map server handle is replaceable (see the restart test)."""
+    state = {"map": nodes.start("map_server", {"world": str(tiny_world), **MAP_PARAMS})}
+    state["nav"] = nodes.start("navigator", {"checkpoint": str(checkpoints["walk"]), "max_steps": 4,
+                                             "service_timeout_s": 1.5, "arrival_timeout_s": 3.0})
+    client.wait_until_ready(timeout_s=60, speaker=False)
+    return state
+
+
+@pytest.fixture()
+def at_start(stack, client):
+    """Every test starts with the robot at node a of the corridor scan."""
+    assert client.reset_robot("a", SCAN).success
+    assert client.wait_for(lambda: client.panoramas and client.panoramas[-1].node_id == "a")
+    return stack
+
+
+def _check_path(path) -> None:
+    assert path[0] == "a"
+    for a, b in zip(path, path[1:]):
+        assert frozenset((a, b)) in ADJACENT, f"{a} -> {b} is not an edge"
+
+
+def test_action_feedback_result_and_arrival(at_start, client) -> None:
+    feedback: list = []
+    result = client.follow("walk down the corridor", max_steps=3, on_feedback=feedback.append)
+    assert result.reason == Result.REASON_STEP_LIMIT and not result.success, result.message
+    assert len(result.path) == 4
+    _check_path(result.path)
+    assert math.isclose(result.path_length, 6.0)
+    assert [f.step for f in feedback] == [1, 2, 3]
+    assert [f.next_node_id for f in feedback] == list(result.path[1:])
+    assert all(0.0 < f.probability <= 1.0 and f.stop_probability < 0.5 for f in feedback)
+    assert [w.node_id for w in client.waypoints[-3:]] == list(result.path[1:])
+    assert client.adjacent_edges("").node_id == result.path[-1]  # the robot arrived
+
+
+def test_stop_ends_with_success(nodes, tiny_world, checkpoints, at_start) -> None:
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    topics = {"instruction_topic": "/stopper/nav_instruction", "waypoint_topic": "/stopper/next_waypoint"}
+    nodes.start("navigator", {"checkpoint": str(checkpoints["stop"]), **topics}, namespace="/stopper")
+    with CrossMapClient("stop_client", navigator="/stopper/navigator") as stopper:
+        result = stopper.follow("stay here", timeout_s=60)
+    assert result.success and result.reason == Result.REASON_STOPPED and list(result.path) == ["a"]
+
+
+def test_topic_instruction_drives_and_publishes_the_path(at_start, client) -> None:
+    before = len(client.paths)
+    client.publish_instruction("  go to the room on the right  ")
+    assert client.wait_for(lambda: len(client.paths) > before, timeout_s=20)
+    last = client.paths[-1]
+    assert last.goal_id.startswith("topic-") and last.instruction == "go to the room on the right"
+    assert len(last.path) == 5 and last.reason == Result.REASON_STEP_LIMIT  # max_steps parameter: 4
+    _check_path(last.path)
+    assert client.adjacent_edges("").node_id == last.path[-1]
+
+
+def _first_feedback(client, instruction: str, max_steps: int = 12):
+    started = threading.Event()
+    handle = client.send_goal(instruction, max_steps, on_feedback=lambda _f: started.set())
+    assert handle.accepted and started.wait(10)
+    return handle
+
+
+def test_cancel_stops_at_the_next_node(at_start, client) -> None:
+    handle = _first_feedback(client, "keep walking")
+    assert len(client.cancel(handle).goals_canceling) == 1
+    result = client.result(handle)
+    assert result.reason == Result.REASON_CANCELED and not result.success
+    assert 2 <= len(result.path) < 12
+    _check_path(result.path)
+    assert client.adjacent_edges("").node_id == result.path[-1]
+
+
+def test_new_instruction_preempts_the_running_one(at_start, client) -> None:
+    first = _first_feedback(client, "keep walking")
+    second = client.send_goal("now go somewhere else", max_steps=1)
+    old, new = client.result(first), client.result(second)
+    assert old.reason == Result.REASON_PREEMPTED and "newer instruction" in old.message
+    assert new.reason == Result.REASON_STEP_LIMIT and new.path[0] == old.path[-1]
+
+
+def test_empty_instructions_are_rejected_and_preempt_nothing(at_start, client) -> None:
+    nav = at_start["nav"]
+    assert not client.send_goal("   ").accepted
+    client.publish_instruction("\t ")
+    assert wait_until(lambda: "goal rejected: empty instruction" in nav.log_text()
+                      and "/nav_instruction ignored: empty instruction" in nav.log_text())
+    assert client.follow("walk", max_steps=1).reason == Result.REASON_STEP_LIMIT  # still serving
+
+
+def test_long_instruction_is_truncated_with_a_warning(at_start, client) -> None:
+    result = client.follow(LONG, max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and "truncated" in result.message
+    assert wait_until(lambda: "longer than 40 subwords: truncated" in at_start["nav"].log_text())
+
+
+def _panorama(node_id: str, values: np.ndarray, feature_dim: int = FEATURE_DIM) -> Panorama:
+    msg = Panorama(node_id=node_id, num_views=36, feature_dim=feature_dim)
+    msg.features = values.astype(np.float32).ravel().tolist()
+    return msg
+
+
+def test_bad_panoramas_are_dropped_with_a_reason(at_start, client) -> None:
+    nav = at_start["nav"]
+    client.publish_panorama(_panorama("a", np.zeros(10)))
+    nan = np.zeros((36, FEATURE_DIM))
+    nan[3, 2] = np.nan
+    client.publish_panorama(_panorama("a", nan))
+    assert wait_until(lambda: "do not fill num_views x feature_dim" in nav.log_text()
+                      and "features contain NaN or inf" in nav.log_text())
+    assert client.reset_robot("a", SCAN).success  # a valid panorama of the robot's node again
+    result = client.follow("walk", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a"
+
+
+def test_unknown_node_aborts_with_the_map_servers_reason(at_start, client) -> None:
+    client.publish_panorama(_panorama("ghost", np.ones((36, FEATURE_DIM))))
+    assert client.wait_for(lambda: client.navigator_value("robot_node") == "ghost")  # it arrived
+    result = client.follow("walk", max_steps=2)
+    assert result.reason == Result.REASON_ERROR and "unknown node 'ghost'" in result.message
+    assert client.reset_robot("a", SCAN).success
+    assert client.follow("walk", max_steps=1).reason == Result.REASON_STEP_LIMIT
+
+
+def test_checkpoint_missing_or_mismatching(nodes, tiny_world, checkpoints, tmp_path, at_start) -> None:
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    broken = write_checkpoint(tmp_path / "broken")
+    meta = json.loads((broken / "config.json").read_text())
+    meta["config"]["ff_dim"] = 48  # config no longer matches the weights
+    (broken / "config.json").write_text(json.dumps(meta))
+    cases = {
+        "missing": (str(tmp_path / "nowhere"), "checkpoint directory not found"),
+        "broken": (str(broken), "config does not match weights"),
+        "wide": (str(checkpoints["wide"]), "feature_dim 16 does not match the policy's view_dim 32"),
+    }
+    for name, (path, expected) in cases.items():
+        topics = {"instruction_topic": f"/{name}/nav_instruction", "waypoint_topic": f"/{name}/next_waypoint",
+                  "arrival_timeout_s": 1.0}
+        process = nodes.start("navigator", {"checkpoint": path, **topics}, namespace=f"/{name}")
+        with CrossMapClient(f"{name}_client", navigator=f"/{name}/navigator") as other:
+            result = other.follow("walk", timeout_s=60)
+        assert result.reason == Result.REASON_ERROR and expected in result.message, result.message
+        assert expected in process.log_text() and process.running
+        process.stop()
+
+
+def test_map_server_down_then_back(nodes, tiny_world, at_start, client) -> None:
+    at_start["map"].stop()
+    result = client.follow("walk", max_steps=2)
+    assert result.reason == Result.REASON_ERROR and "map server not available" in result.message
+    assert at_start["nav"].running
+    at_start["map"] = nodes.start("map_server", {"world": str(tiny_world), **MAP_PARAMS})
+    client.wait_until_ready(timeout_s=30, speaker=False)
+    result = client.follow("walk", max_steps=2)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
