@@ -85,6 +85,17 @@ def write_checkpoint(directory: Path, behaviour: str = "walk", view_dim: int = F
     return save_checkpoint(directory, model)
 
 
+def write_speaker_checkpoint(cmt_dir: Path) -> Path:
+    """A tiny untrained CrossMap Speaker in `cmt_dir/speaker`, reading that CMT's o_a."""
+    from crossmap_ros.model.checkpoint import load_model, save_checkpoint
+    from crossmap_ros.model.speaker import CrossMapSpeaker
+    from crossmap_ros.train.speaker_training import speaker_config
+
+    cmt = load_model(cmt_dir)
+    config = speaker_config("tiny", action_dim=cmt.config.hidden, max_actions=cmt.config.max_actions)
+    return save_checkpoint(cmt_dir / "speaker", CrossMapSpeaker(config))
+
+
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0, period_s: float = 0.05) -> bool:
     """Poll `predicate` until it holds or `timeout_s` passes."""
     deadline = time.monotonic() + timeout_s
@@ -110,9 +121,10 @@ class Nodes:
         self.log_dir = log_dir
         self.started: list = []
 
-    def start(self, name: str, params: Mapping[str, object], namespace: str | None = None):
+    def start(self, name: str, params: Mapping[str, object], namespace: str | None = None,
+              params_file: Path | None = None):
         log_path = self.log_dir / f"{name}-{len(self.started)}.log"
-        process = self._factory(name, params, log_path=log_path, namespace=namespace)
+        process = self._factory(name, params, params_file, log_path=log_path, namespace=namespace)
         self.started.append(process)
         return process
 

@@ -12,7 +12,8 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Mapping
+import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
@@ -23,29 +24,32 @@ NODE_NAMES = ("map_server", "navigator", "speaker", "bringup")
 _SAFE_PATH = ["-P"] if sys.version_info >= (3, 11) else []
 
 
-def ros_args(params: Mapping[str, ParamValue] | None = None, params_file: str | Path | None = None,
-             log_level: str | None = None, namespace: str | None = None) -> list[str]:
-    """`--ros-args` for a node: a parameter file first, then single parameters that override it."""
+def ros_args(params_files: Sequence[str | Path] = (), log_level: str | None = None,
+             namespace: str | None = None) -> list[str]:
+    """`--ros-args` for a node: parameter files (later ones override earlier), namespace, log level."""
     args = ["--ros-args"]
     if namespace:
         args += ["-r", f"__ns:={namespace}"]
-    if params_file is not None:
-        args += ["--params-file", str(params_file)]
-    for name, value in (params or {}).items():
-        text = str(value).lower() if isinstance(value, bool) else str(value)
-        if isinstance(value, str):
-            text = f"'{value}'" if value == "" or _yaml_would_retype(value) else value
-        args += ["-p", f"{name}:={text}"]
+    for path in params_files:
+        args += ["--params-file", str(path)]
     if log_level:
         args += ["--log-level", log_level]
     return args
 
 
-def _yaml_would_retype(text: str) -> bool:
-    """True when `-p name:=text` would be parsed as a number/bool instead of a string."""
+def write_overrides(path: str | Path, params: Mapping[str, ParamValue]) -> Path:
+    """A parameter file giving `params` to each of our nodes, whatever its namespace.
+
+    Not `-p name:=value`: rcl gives those to `/**`, and a node's own section in a parameter file
+    takes precedence over `/**`, so `-p` could not override the shipped config/crossmap.yaml.
+    Parameters a node does not declare are ignored by it, so one file serves every node.
+    """
     import yaml
 
-    return not isinstance(yaml.safe_load(text), str)
+    sections = {f"/**/{node}": {"ros__parameters": dict(params)} for node in NODE_NAMES if node != "bringup"}
+    path = Path(path)
+    path.write_text(yaml.safe_dump(sections, sort_keys=False))
+    return path
 
 
 class NodeProcess:
@@ -60,8 +64,15 @@ class NodeProcess:
         self.log_path = Path(log_path) if log_path is not None else None
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
         self._log: IO[bytes] | None = open(self.log_path, "wb") if self.log_path else None
+        files = [params_file] if params_file is not None else []
+        self._overrides: Path | None = None
+        if params:
+            handle, temp = tempfile.mkstemp(prefix=f"{name}-", suffix=".params.yaml")
+            os.close(handle)
+            self._overrides = write_overrides(temp, params)
+            files.append(self._overrides)
         command = [sys.executable, *_SAFE_PATH, "-m", f"crossmap_ros.nodes.{name}",
-                   *ros_args(params, params_file, log_level, namespace)]
+                   *ros_args(files, log_level, namespace)]
         self.process = subprocess.Popen(
             command, env=env, start_new_session=True,
             stdout=self._log or subprocess.DEVNULL, stderr=subprocess.STDOUT,
@@ -89,6 +100,9 @@ class NodeProcess:
         if self._log is not None:
             self._log.close()
             self._log = None
+        if self._overrides is not None:
+            self._overrides.unlink(missing_ok=True)
+            self._overrides = None
         return self.process.returncode
 
     def __enter__(self) -> NodeProcess:

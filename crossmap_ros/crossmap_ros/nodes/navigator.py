@@ -72,6 +72,7 @@ class _Run:
     result: Any = None
     path: list[str] = field(default_factory=list)
     length: float = 0.0  # metres driven
+    start_heading: float = 0.0  # robot heading at the first node [rad]
 
     @property
     def cancel_requested(self) -> bool:
@@ -260,7 +261,7 @@ class Navigator(Node):
             notes = " (instruction truncated to its first 40 subwords)"
             self.get_logger().warning(f"[{run.goal_id}] instruction longer than 40 subwords: truncated")
         pano = self._wait_panorama(run, lambda p: p.count > 0, "no valid panorama of the robot's node")
-        run.path = [pano.node_id]
+        run.path, run.start_heading = [pano.node_id], pano.heading
         for step in range(run.max_steps):
             self._check_interrupts(run)
             edges = self._adjacent_edges(pano.node_id)
@@ -351,7 +352,7 @@ class Navigator(Node):
         run.result = result
         if run.path:
             msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
-                                reason=reason, success=result.success)
+                                start_heading=run.start_heading, reason=reason, success=result.success)
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = MAP_FRAME
             self._path_pub.publish(msg)

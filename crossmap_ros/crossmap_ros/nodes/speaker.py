@@ -1,0 +1,102 @@
+"""speaker: /describe_path turns a path of node ids into an instruction with the CrossMap Speaker (CMS).
+
+An empty request describes the navigator's last path, which the speaker keeps from the latched
+`/navigator/path` topic (so it also knows the robot's heading at the start of that path). The scan
+is the one that holds every node of the path; the world is loaded once at start.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from crossmap_interfaces.msg import NavigatedPath
+from crossmap_interfaces.srv import DescribePath
+from rclpy.node import Node
+
+from crossmap_ros.nodes.common import LATCHED_QOS, StartupError, declare, spin_nodes
+from crossmap_ros.world.world import World
+
+
+class Speaker(Node):
+    """DescribePath server over a PathDescriber (CMT + CMS checkpoints) and a world."""
+
+    def __init__(self) -> None:
+        super().__init__("speaker")
+        world_dir = declare(self, "world", "", "World directory whose node ids paths use.")
+        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (the speaker reads its o_a).")
+        speaker_dir = declare(self, "speaker_checkpoint", "", "CMS checkpoint directory; empty: <checkpoint>/speaker.")
+        device = declare(self, "device", "cpu", "Torch device for the speaker: cpu, cuda, ...")
+        threads = declare(self, "torch_threads", 1, "Torch CPU threads (0: torch's default).")
+        self._beam = declare(self, "beam_size", 3, "Beam size of instruction decoding (1: greedy).")
+        path_topic = declare(self, "path_topic", "/navigator/path", "Latched last-path topic of the navigator.")
+        service = declare(self, "service_name", "/describe_path", "Name of the DescribePath service.")
+        if not world_dir:
+            raise StartupError("speaker: parameter 'world' (a world directory) is required")
+        try:
+            self._world = World.load(Path(world_dir).expanduser())
+        except (OSError, ValueError, KeyError) as error:
+            raise StartupError(f"speaker: cannot load world {world_dir}: {error}") from None
+        self._describer, self._error = self._load(speaker_dir, device, threads)
+        self._last: NavigatedPath | None = None
+        self.create_subscription(NavigatedPath, path_topic, self._on_path, LATCHED_QOS)
+        self.create_service(DescribePath, service, self._on_describe)
+
+    def _load(self, speaker_dir: str, device: str, threads: int) -> tuple[Any, str]:
+        """The describer, or None and why: the node keeps serving and answers with the reason."""
+        if not self._checkpoint:
+            message = "parameter 'checkpoint' is empty: no speaker to describe paths with"
+        else:
+            try:
+                import torch
+
+                from crossmap_ros.model.describe import PathDescriber
+
+                if threads > 0:
+                    torch.set_num_threads(threads)
+                describer = PathDescriber.from_checkpoints(self._checkpoint, speaker_dir or None, device)
+                self.get_logger().info(f"speaker for CMT {self._checkpoint} on {device}, beam {self._beam}")
+                return describer, ""
+            except (OSError, ValueError, KeyError, RuntimeError) as error:
+                message = f"cannot load speaker for {self._checkpoint}: {error}"
+        self.get_logger().error(message)
+        return None, message
+
+    def _on_path(self, msg: NavigatedPath) -> None:
+        self._last = msg
+
+    def _on_describe(self, request: DescribePath.Request, response: DescribePath.Response) -> DescribePath.Response:
+        heading: float | None = None
+        path = [node.strip() for node in request.path]
+        if not path:
+            if self._last is None or not self._last.path:
+                return self._fail(response, path, "no path given and no navigated path yet")
+            path, heading = list(self._last.path), self._last.start_heading
+        response.path = path
+        if self._describer is None:
+            return self._fail(response, path, self._error)
+        scans = [scan for scan, graph in self._world.graphs.items() if all(node in graph for node in path)]
+        if len(scans) != 1:
+            problem = "no scan holds every node" if not scans else f"the nodes are in several scans {scans}"
+            return self._fail(response, path, f"cannot place path {path}: {problem}")
+        try:
+            response.instruction = self._describer.describe(self._world, scans[0], path, self._beam, heading)
+        except ValueError as error:
+            return self._fail(response, path, str(error))
+        response.success = True
+        self.get_logger().info(f"described {' -> '.join(path)}: {response.instruction!r}")
+        return response
+
+    def _fail(self, response: DescribePath.Response, path: list[str], message: str) -> DescribePath.Response:
+        response.success, response.message, response.path = False, message, path
+        self.get_logger().error(f"describe_path: {message}")
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script `speaker`."""
+    return spin_nodes([Speaker], args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

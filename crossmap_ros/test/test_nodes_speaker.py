@@ -1,0 +1,70 @@
+"""speaker as a real process beside map_server and navigator: describe a given path or the last one."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
+    SCAN,
+    client,
+    nodes,
+    tiny_world,
+    write_checkpoint,
+    write_speaker_checkpoint,
+)
+
+
+@pytest.fixture(scope="module")
+def stack(nodes, tiny_world, client, tmp_path_factory):
+    cmt = write_checkpoint(tmp_path_factory.mktemp("ckpt") / "walk")
+    write_speaker_checkpoint(cmt)
+    world = {"world": str(tiny_world)}
+    nodes.start("map_server", {**world, "scan": SCAN, "start_node": "a"})
+    nodes.start("navigator", {"checkpoint": str(cmt), "max_steps": 2})
+    speaker = nodes.start("speaker", {**world, "checkpoint": str(cmt), "beam_size": 2})
+    client.wait_until_ready(timeout_s=60)
+    return {"speaker": speaker, "cmt": cmt}
+
+
+def test_no_last_path_yet_is_a_clear_failure(stack, client) -> None:
+    response = client.describe_path([])
+    assert not response.success and "no navigated path yet" in response.message
+
+
+def test_describe_a_given_path(stack, client) -> None:
+    response = client.describe_path(["a", "b", "e"])
+    assert response.success, response.message
+    assert list(response.path) == ["a", "b", "e"] and isinstance(response.instruction, str)
+
+
+def test_describe_the_last_navigated_path(stack, client) -> None:
+    assert client.reset_robot("a", SCAN).success
+    result = client.follow("walk down the corridor")
+    assert len(result.path) == 3
+    assert client.wait_for(lambda: client.paths and list(client.paths[-1].path) == list(result.path))
+    response = client.describe_path([])
+    assert response.success and list(response.path) == list(result.path), response.message
+
+
+@pytest.mark.parametrize(("path", "expected"), [
+    (["a", "nowhere"], "no scan holds every node"),
+    (["a", "d"], "is not an edge"),
+])
+def test_bad_paths_fail_with_a_reason(stack, client, path, expected) -> None:
+    response = client.describe_path(path)
+    assert not response.success and expected in response.message
+    assert client.describe_path(["a", "b"]).success  # still serving
+
+
+def test_missing_speaker_checkpoint(stack, nodes, tiny_world, client, tmp_path) -> None:
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    lone = write_checkpoint(tmp_path / "lone")  # a CMT without speaker/
+    process = nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(lone),
+                                      "service_name": "/lone/describe_path"}, namespace="/lone")
+    with CrossMapClient("lone_client", describe_service="/lone/describe_path") as other:
+        response = other.describe_path(["a", "b"], timeout_s=60)
+    assert not response.success and "cannot load speaker" in response.message
+    assert process.running
