@@ -1,14 +1,69 @@
-"""`crossmap describe`: not built yet (see the open issues)."""
+"""`crossmap describe`: write an instruction for a path with a trained CMT + CrossMap Speaker.
+
+  crossmap describe --checkpoint C --world DIR --path v1,v2,... [--speaker S] [--beam N]
+  crossmap describe --checkpoint C --world DIR --split val_unseen --path-id 17   (also prints
+                                                                                  the human ones)
+
+C is a CMT checkpoint folder (a DBT run's cmt/); the speaker defaults to C/speaker, which is where
+`crossmap train --phase dbt` puts the CMS it trained with that CMT. The scan is the one that holds
+the first node unless --scan names it. Unknown nodes and steps that are not edges are errors.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("describe", help="(describe: not available yet)")
-    parser.set_defaults(func=_unavailable)
+    parser = subparsers.add_parser("describe", help="describe a path in words (CMT + CrossMap Speaker)",
+                                   description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", required=True, type=Path, help="CMT checkpoint folder (a DBT run's cmt/)")
+    parser.add_argument("--speaker", type=Path, help="speaker checkpoint folder (default: CHECKPOINT/speaker)")
+    parser.add_argument("--world", required=True, type=Path, help="world directory")
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--path", help="comma-separated node (viewpoint) ids, start first")
+    which.add_argument("--path-id", help="path_id of an episode of --split (prints its human instructions too)")
+    parser.add_argument("--split", default="val_unseen", help="split of --path-id (default val_unseen)")
+    parser.add_argument("--scan", help="scan of --path (default: the scan that holds its first node)")
+    parser.add_argument("--heading", type=float, help="robot heading at the first node, radians (default: first edge)")
+    parser.add_argument("--beam", type=int, default=3, help="beam size (1 = greedy)")
+    parser.add_argument("--device", default="cpu")
+    parser.set_defaults(func=run)
 
 
-def _unavailable(args: argparse.Namespace) -> int:
-    raise NotImplementedError("crossmap describe is not implemented yet")
+def _scan_of(world, node: str) -> str:
+    scans = [scan for scan, graph in world.graphs.items() if node in graph]
+    if not scans:
+        raise ValueError(f"unknown node id {node!r}: no scan of the world has it")
+    if len(scans) > 1:
+        raise ValueError(f"node id {node!r} is in several scans {scans}; name one with --scan")
+    return scans[0]
+
+
+def run(args: argparse.Namespace) -> int:
+    from crossmap_ros.model.describe import PathDescriber
+    from crossmap_ros.world.world import World
+
+    if args.beam < 1:
+        raise ValueError("--beam must be >= 1")
+    world = World.load(args.world)
+    human: list[str] = []
+    heading = args.heading
+    if args.path_id is not None:
+        episodes = [ep for ep in world.split(args.split) if str(ep.path_id) == args.path_id]
+        if not episodes:
+            raise ValueError(f"no path_id {args.path_id} in split {args.split}")
+        ep = episodes[0]
+        path, scan, human = list(ep.path), ep.scan, list(ep.instructions)
+        heading = ep.heading if heading is None else heading
+    else:
+        path = [p.strip() for p in args.path.split(",") if p.strip()]
+        if not path:
+            raise ValueError("--path names no nodes")
+        scan = args.scan or _scan_of(world, path[0])
+    describer = PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device)
+    text = describer.describe(world, scan, path, beam_size=args.beam, heading=heading)
+    print(json.dumps({"scan": scan, "path": path, "instruction": text, "human": human}, indent=1))
+    return 0

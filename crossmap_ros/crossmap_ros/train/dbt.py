@@ -39,6 +39,7 @@ from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import CsvLog
+from crossmap_ros.train.dbt_config import DBTConfig
 from crossmap_ros.train.data import IGNORE, InstructionDataset, StepRecord, epoch_batches
 from crossmap_ros.train.dbt_data import (
     Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
@@ -55,7 +56,6 @@ from crossmap_ros.train.speaker_training import (
 )
 from crossmap_ros.world.world import World
 
-VARIANTS = ("type1", "type2", "bt", "dbt")
 VAL_SPLITS = ("val_seen", "val_unseen")
 EVAL_SEED = 0
 """Evaluation subsets are drawn with this fixed seed, so every variant and seed is scored alike."""
@@ -64,88 +64,6 @@ TRAIN_FIELDS = ("update", "phase", "cmt_loss", "speaker_loss", "rollout_success"
 EPOCH_FIELDS = ("epoch", "update", "gt_generated", "gt_passed", "gt_spice_mean", "aug_labeled",
                 "aug_enabled_next", "cms_val_seen_SPICE", "cms_val_unseen_SPICE", "cms_val_seen_BLEU4",
                 "cms_val_unseen_BLEU4", "cmt_val_seen_SR", "cmt_val_unseen_SR", "train_seconds")
-
-
-@dataclass
-class DBTConfig:
-    """One DBT/ablation run; `updates` = pretrain_updates + epochs * epoch_updates CMT updates."""
-
-    variant: str = "dbt"
-    model_size: str = "small"
-    speaker_size: str = "small"
-    batch_size: int = 32
-    speaker_batch_size: int = 32
-    lr: float = 5e-4
-    betas: tuple[float, float] = (0.99, 0.9)
-    grad_clip: float = 5.0
-    pretrain_updates: int = 300
-    epochs: int = 4
-    epoch_updates: int = 150
-    mask_prob: float = 0.15
-    lam: float = 20.0
-    """SPICE_approx threshold on 0..100 (the paper's lambda = 20)."""
-    gt_paths_per_epoch: int = 128
-    """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
-    aug_paths_per_epoch: int = 256
-    """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
-    bt_speaker_updates: int = 0
-    """Updates of BT-only's separate speaker (0: as many as the CMS gets in DBT)."""
-    max_steps: int = 15
-    eval_episodes: int = 200
-    """Instructions per val split for per-epoch CMT evaluation."""
-    eval_paths: int = 100
-    """Paths per val split for per-epoch speaker evaluation (greedy decoding)."""
-    final_episodes: int = 600
-    final_paths: int = 200
-    success_radius: float = 3.0
-    checkpoint_every: int = 50
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {self.variant!r}; choose from {VARIANTS}")
-        if self.epochs < 0 or self.epoch_updates <= 0 or self.pretrain_updates < 0:
-            raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
-
-    @property
-    def updates(self) -> int:
-        return self.pretrain_updates + self.epochs * self.epoch_updates
-
-    @property
-    def speaker_updates_total(self) -> int:
-        return self.bt_speaker_updates or self.updates
-
-    def epoch_of(self, update: int) -> int:
-        """0 during pre-training, then 1..epochs."""
-        if update < self.pretrain_updates:
-            return 0
-        return 1 + (update - self.pretrain_updates) // self.epoch_updates
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> DBTConfig:
-        return cls(**{**data, "betas": tuple(data["betas"])})
-
-
-DBT_PRESETS: dict[str, DBTConfig] = {
-    "tiny": DBTConfig(model_size="tiny", speaker_size="tiny", batch_size=6, speaker_batch_size=6,
-                      pretrain_updates=4, epochs=2, epoch_updates=3, gt_paths_per_epoch=6,
-                      aug_paths_per_epoch=6, max_steps=8, eval_episodes=8, eval_paths=4,
-                      final_episodes=8, final_paths=4, checkpoint_every=2, lam=0.0),
-    "ablation": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=60, epochs=3,
-                          epoch_updates=30, gt_paths_per_epoch=64, aug_paths_per_epoch=128,
-                          eval_episodes=100, eval_paths=48, final_episodes=300, final_paths=100,
-                          checkpoint_every=30),
-    "small": DBTConfig(),
-}
-
-
-def dbt_preset(name: str, **overrides: Any) -> DBTConfig:
-    if name not in DBT_PRESETS:
-        raise ValueError(f"unknown DBT config {name!r}; choose from {sorted(DBT_PRESETS)}")
-    return dataclasses.replace(DBT_PRESETS[name], **overrides)
 
 
 @dataclass
@@ -241,7 +159,7 @@ class DBTRun:
             epoch_end = s.update >= c.pretrain_updates and (s.update - c.pretrain_updates) % c.epoch_updates == 0
             if epoch_end:
                 self._end_epoch(epoch)
-            out_of_time = self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
+            out_of_time = self._out_of_time(start)
             if epoch_end or s.update % c.checkpoint_every == 0 or out_of_time:
                 self._checkpoint()
             if out_of_time and s.update < c.updates:
@@ -249,6 +167,10 @@ class DBTRun:
                 return False
         bar.close()
         return True
+
+    def _out_of_time(self, start: float) -> bool:
+        """The time budget of this invocation (--max-minutes) is spent."""
+        return self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
 
     # ----- steps -----------------------------------------------------------------------------
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
@@ -454,8 +376,3 @@ class DBTRun:
                 CsvLog(path, TRAIN_FIELDS if name == "train.csv" else EPOCH_FIELDS).truncate_after(self.state.update)
         if self.state.epoch_prepared:
             self._build_synthetic()
-
-
-def load_dbt_config(out: Path) -> DBTConfig:
-    """The config of an existing DBT run folder (for --resume)."""
-    return DBTConfig.from_dict(json.loads((Path(out) / "run.json").read_text())["dbt_config"])

@@ -22,8 +22,8 @@ from torch import nn
 from crossmap_ros.eval.text_metrics import text_scores
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.config import SpeakerConfig
+from crossmap_ros.model.describe import action_features
 from crossmap_ros.model.language import InstructionTokenizer
-from crossmap_ros.model.layers import causal_mask
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.data import InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import WorldTables
@@ -43,14 +43,8 @@ class CMTPathFeatures:
 
     cmt: CrossMapTransformer
 
-    @torch.no_grad()
     def __call__(self, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
-        was_training = self.cmt.training
-        self.cmt.eval()
-        x = self.cmt._action_tokens(action_inputs, 0, None)
-        o_a, _ = self.cmt.action_layer1(x, mask=causal_mask(x.shape[1], x.device))
-        self.cmt.train(was_training)
-        return o_a * step_mask.unsqueeze(-1)
+        return action_features(self.cmt, action_inputs, step_mask)
 
 
 class RawPathFeatures:

@@ -1,0 +1,116 @@
+"""PathDescriber: a path of node ids -> an instruction, from a CMT checkpoint and its speaker.
+
+What the ROS speaker node calls (no rclpy here). The path is turned into the CMT's action tokens
+exactly as training walks a reference path (view toward each traversed edge ++ [cos th, sin th,
+cos ph, sin ph, rho] relative to the heading before the move; zeros at the start), then into
+o_a(t) by the CMT's first action-decoder layer (or kept raw for a speaker trained without a CMT),
+and the speaker decodes the instruction (beam search, or greedy with beam_size 1).
+The robot's heading at the first node defaults to the heading of the first edge.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..world.geometry import candidate_angle_features, view_index
+from .checkpoint import CheckpointError, load_model, load_trainer_state
+from .cmt import CrossMapTransformer
+from .language import InstructionTokenizer
+from .layers import causal_mask
+from .speaker import CrossMapSpeaker
+
+FEATURE_KINDS = ("cmt_o_a", "raw_actions")
+
+
+@torch.no_grad()
+def action_features(cmt: CrossMapTransformer, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+    """o_a (B, T, D) for action tokens (B, T, F+5): the CMT's causal first action layer, eval mode.
+
+    In the CMT, o_a depends on the action tokens only, so no instruction or panorama is needed.
+    """
+    was_training = cmt.training
+    cmt.eval()
+    x = cmt._action_tokens(action_inputs, 0, None)
+    o_a, _ = cmt.action_layer1(x, mask=causal_mask(x.shape[1], x.device))
+    cmt.train(was_training)
+    return o_a * step_mask.unsqueeze(-1)
+
+
+def path_action_tokens(graph: Any, features: Any, path: Sequence[str], heading: float | None = None) -> np.ndarray:
+    """(len(path), F+5) float32 action tokens of a path; ValueError naming a bad node or step."""
+    if not path:
+        raise ValueError("the path is empty")
+    for vp in path:
+        if vp not in graph:
+            raise ValueError(f"unknown node id {vp!r} in scan {graph.scan}")
+    for i, (a, b) in enumerate(zip(path[:-1], path[1:])):
+        if not graph.has_edge(a, b):
+            raise ValueError(f"step {i}: {a} -> {b} is not an edge of scan {graph.scan}")
+    moves = [graph.relative(a, b) for a, b in zip(path[:-1], path[1:])]
+    f = features.feature_dim
+    tokens = np.zeros((len(path), f + 5), dtype=np.float32)
+    current = moves[0][0] if heading is None and moves else float(heading or 0.0)
+    for t, ((h, e, d), a) in enumerate(zip(moves, path[:-1])):
+        tokens[t + 1, :f] = features.get(graph.scan, a)[view_index(h, e)]
+        tokens[t + 1, f:] = candidate_angle_features(current, [h], [e], [d])[0]
+        current = h
+    return tokens
+
+
+class PathDescriber:
+    """A speaker (and the CMT whose o_a it reads) ready to describe paths on any world."""
+
+    def __init__(self, speaker: CrossMapSpeaker, cmt: CrossMapTransformer | None,
+                 device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.speaker = speaker.to(self.device).eval()
+        self.cmt = None if cmt is None else cmt.to(self.device).eval()
+        self.tokenizer = InstructionTokenizer(speaker.config.max_tokens)
+
+    @classmethod
+    def from_checkpoints(cls, cmt_dir: str | Path, speaker_dir: str | Path | None = None,
+                         device: str = "cpu") -> PathDescriber:
+        """Load the CMT from `cmt_dir` and the speaker from `speaker_dir` (default cmt_dir/speaker)."""
+        speaker_dir = Path(speaker_dir) if speaker_dir is not None else Path(cmt_dir) / "speaker"
+        speaker = load_model(speaker_dir, device)
+        if not isinstance(speaker, CrossMapSpeaker):
+            raise CheckpointError(f"{speaker_dir}: not a speaker checkpoint")
+        kind = (load_trainer_state(speaker_dir) or {}).get("features", "cmt_o_a")
+        if kind not in FEATURE_KINDS:
+            raise CheckpointError(f"{speaker_dir}: unknown speaker features {kind!r}")
+        cmt = None
+        if kind == "cmt_o_a":
+            cmt = load_model(cmt_dir, device)
+            if not isinstance(cmt, CrossMapTransformer):
+                raise CheckpointError(f"{cmt_dir}: the speaker reads CMT o_a, but this is not a CMT")
+            if cmt.config.hidden != speaker.config.action_dim:
+                raise CheckpointError(f"{speaker_dir}: speaker reads {speaker.config.action_dim}-d o_a, "
+                                      f"CMT {cmt_dir} has hidden {cmt.config.hidden}")
+        return cls(speaker, cmt, device)
+
+    def describe_tokens(self, tokens: np.ndarray, beam_size: int = 3) -> str:
+        """Instruction for one path given as action tokens (T, F+5)."""
+        limit = self.speaker.config.max_actions
+        if len(tokens) > limit:
+            raise ValueError(f"path of {len(tokens)} nodes exceeds the speaker's {limit}")
+        x = torch.from_numpy(tokens).to(self.device)[None]
+        mask = torch.ones(1, len(tokens), dtype=torch.bool, device=self.device)
+        feats = action_features(self.cmt, x, mask) if self.cmt is not None else x
+        return self.speaker.generate(feats, mask, self.tokenizer, beam_size)[0]
+
+    def describe_on(self, graph: Any, features: Any, path: Sequence[str], beam_size: int = 3,
+                    heading: float | None = None) -> str:
+        """Instruction for `path` on one NavGraph with its FeatureStore."""
+        return self.describe_tokens(path_action_tokens(graph, features, path, heading), beam_size)
+
+    def describe(self, world: Any, scan: str, path: Sequence[str], beam_size: int = 3,
+                 heading: float | None = None) -> str:
+        """Instruction for `path` in `scan` of a World (anything with .graphs and .features)."""
+        if scan not in world.graphs:
+            raise ValueError(f"unknown scan {scan!r}")
+        return self.describe_on(world.graphs[scan], world.features, path, beam_size, heading)

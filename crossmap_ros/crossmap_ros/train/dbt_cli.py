@@ -1,0 +1,53 @@
+"""`crossmap train --phase dbt`: the DBT flags and their dispatch (torch imported only to run).
+
+  crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
+                 [--variant dbt|type1|type2|bt] [--lam 20] [--seed N] [--max-minutes M] [--resume]
+
+The shared flags (--world, --out, --seed, --batch-size, --lr, --max-minutes, --resume, --device,
+--threads, --no-progress) mean what they mean for `crossmap train`; --config, --model, --ablation,
+--updates and the other navigation-only flags are ignored in this phase.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+from crossmap_ros.train.dbt_config import DBT_PRESETS, VARIANTS, dbt_preset, load_dbt_config
+
+PHASES = ("nav", "dbt")
+
+
+def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("double back-translation (--phase dbt)")
+    group.add_argument("--phase", default="nav", choices=PHASES,
+                       help="nav: pre-train + fine-tune one policy; dbt: CMT + CMS by double "
+                            "back-translation, or one of its ablations (--variant)")
+    group.add_argument("--dbt-config", default="small", choices=sorted(DBT_PRESETS), help="DBT preset")
+    group.add_argument("--variant", default="dbt", choices=VARIANTS,
+                       help="dbt (full CMT), type1 (no DBT, no path masking), type2 (no DBT), "
+                            "bt (BT-only: separate speaker, one augmentation)")
+    group.add_argument("--lam", type=float, help="SPICE_approx threshold lambda on 0..100 (default 20)")
+    group.add_argument("--dbt-epochs", type=int, help="DBT epochs after pre-training")
+
+
+def run_dbt(args: argparse.Namespace) -> int:
+    """Build the config (or reload it on --resume) and run."""
+    from crossmap_ros.train.dbt import DBTRun
+
+    if args.resume and (args.out / "run.json").is_file():
+        config = load_dbt_config(args.out)
+    else:
+        overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
+                     "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs}
+        config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
+    run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
+                 max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)
+    results = run.run()
+    if results:
+        print(json.dumps({k: results[k] for k in ("navigation", "speaker")}, indent=1))
+    else:
+        print(json.dumps({"stopped_at_update": run.state.update, "resume": "add --resume",
+                          "config": dataclasses.asdict(config)}, indent=1))
+    return 0

@@ -1,0 +1,99 @@
+"""DBT run configuration and presets (torch-free, so `crossmap train --help` stays fast)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+VARIANTS = ("type1", "type2", "bt", "dbt")
+"""type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt.py)."""
+
+
+@dataclass
+class DBTConfig:
+    """One DBT/ablation run; `updates` = pretrain_updates + epochs * epoch_updates CMT updates."""
+
+    variant: str = "dbt"
+    model_size: str = "small"
+    speaker_size: str = "small"
+    batch_size: int = 32
+    speaker_batch_size: int = 32
+    lr: float = 5e-4
+    betas: tuple[float, float] = (0.99, 0.9)
+    grad_clip: float = 5.0
+    pretrain_updates: int = 300
+    epochs: int = 4
+    epoch_updates: int = 150
+    mask_prob: float = 0.15
+    lam: float = 20.0
+    """SPICE_approx threshold on 0..100 (the paper's lambda = 20)."""
+    gt_paths_per_epoch: int = 128
+    """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
+    aug_paths_per_epoch: int = 256
+    """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
+    bt_speaker_updates: int = 0
+    """Updates of BT-only's separate speaker (0: as many as the CMS gets in DBT)."""
+    max_steps: int = 15
+    eval_episodes: int = 200
+    """Instructions per val split for per-epoch CMT evaluation."""
+    eval_paths: int = 100
+    """Paths per val split for per-epoch speaker evaluation (greedy decoding)."""
+    final_episodes: int = 600
+    final_paths: int = 200
+    success_radius: float = 3.0
+    checkpoint_every: int = 50
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown variant {self.variant!r}; choose from {VARIANTS}")
+        if self.epochs < 0 or self.epoch_updates <= 0 or self.pretrain_updates < 0:
+            raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
+
+    @property
+    def updates(self) -> int:
+        return self.pretrain_updates + self.epochs * self.epoch_updates
+
+    @property
+    def speaker_updates_total(self) -> int:
+        return self.bt_speaker_updates or self.updates
+
+    def epoch_of(self, update: int) -> int:
+        """0 during pre-training, then 1..epochs."""
+        if update < self.pretrain_updates:
+            return 0
+        return 1 + (update - self.pretrain_updates) // self.epoch_updates
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DBTConfig:
+        return cls(**{**data, "betas": tuple(data["betas"])})
+
+
+DBT_PRESETS: dict[str, DBTConfig] = {
+    "tiny": DBTConfig(model_size="tiny", speaker_size="tiny", batch_size=6, speaker_batch_size=6,
+                      pretrain_updates=4, epochs=2, epoch_updates=3, gt_paths_per_epoch=6,
+                      aug_paths_per_epoch=6, max_steps=8, eval_episodes=8, eval_paths=4,
+                      final_episodes=8, final_paths=4, checkpoint_every=2, lam=0.0),
+    "ablation": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=60, epochs=3,
+                          epoch_updates=30, gt_paths_per_epoch=64, aug_paths_per_epoch=128,
+                          eval_episodes=100, eval_paths=48, final_episodes=300, final_paths=100,
+                          checkpoint_every=30),
+    "small": DBTConfig(),
+}
+
+
+def dbt_preset(name: str, **overrides: Any) -> DBTConfig:
+    if name not in DBT_PRESETS:
+        raise ValueError(f"unknown DBT config {name!r}; choose from {sorted(DBT_PRESETS)}")
+    return dataclasses.replace(DBT_PRESETS[name], **overrides)
+
+
+def load_dbt_config(out: Path) -> DBTConfig:
+    """The config of an existing DBT run folder (for --resume)."""
+    return DBTConfig.from_dict(json.loads((Path(out) / "run.json").read_text())["dbt_config"])

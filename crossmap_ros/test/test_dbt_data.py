@@ -1,0 +1,68 @@
+"""DBT's data decisions: the success mask, the SPICE(-approx) filter and the augmentation gate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from train_worlds import make_grid_world
+
+from crossmap_ros.train.dbt_data import (
+    augmentation_allowed, choose, paths_dataset, spice_filter, success_mask,
+)
+from crossmap_ros.train.env import WorldTables
+from crossmap_ros.world.world import World
+
+
+@pytest.fixture(scope="module")
+def tables(tmp_path_factory: pytest.TempPathFactory) -> WorldTables:
+    return WorldTables.build(World.load(make_grid_world(tmp_path_factory.mktemp("grid"))))
+
+
+def _traj(*nodes: str) -> dict:
+    return {"instr_id": "x_0", "trajectory": [[n, 0.0, 0.0] for n in nodes]}
+
+
+def test_success_mask_keeps_only_rollouts_that_end_near_the_goal(tables: WorldTables) -> None:
+    # grid: nodes 2 m apart; goal g0_22. Ending at the goal or one edge away (2 m < 3 m) succeeds,
+    # two edges away (4 m) fails, whatever the path visited on the way.
+    trajectories = [_traj("g0_00", "g0_01", "g0_02", "g0_12", "g0_22"), _traj("g0_00", "g0_12"),
+                    _traj("g0_22", "g0_21", "g0_20"), _traj("g0_00")]
+    goals = [("g0", "g0_22")] * 4
+    assert success_mask(tables, trajectories, goals).tolist() == [True, True, False, False]
+    assert success_mask(tables, trajectories, goals, radius=1.0).tolist() == [True, False, False, False]
+
+
+SENTENCES = {
+    "same": "walk past the red sofa and stop at the kitchen table.",
+    "partial": "walk past the sofa and stop.",
+    "other": "go up the stairs to the bedroom.",
+}
+REFS = {k: ["walk past the red sofa and stop at the kitchen table."] for k in SENTENCES}
+
+
+def test_spice_filter_admits_and_rejects_by_lambda() -> None:
+    passed, scores = spice_filter(SENTENCES, REFS, lam=20.0)
+    assert scores["same"] == pytest.approx(100.0)
+    assert scores["other"] == 0.0
+    assert 20.0 <= scores["partial"] < 100.0
+    assert sorted(passed) == ["partial", "same"]
+    assert spice_filter(SENTENCES, REFS, lam=scores["partial"] + 1e-6)[0] == ["same"]
+    assert spice_filter(SENTENCES, REFS, lam=100.1)[0] == []
+    assert sorted(spice_filter(SENTENCES, REFS, lam=0.0)[0]) == sorted(SENTENCES)
+    assert spice_filter({}, {}, 20.0) == ([], {})
+
+
+def test_augmentation_gate_is_validation_spice_against_lambda() -> None:
+    assert augmentation_allowed(20.0, 20.0) and augmentation_allowed(21.9, 20.0)
+    assert not augmentation_allowed(19.99, 20.0)
+
+
+def test_choose_and_unlabeled_paths(tmp_path: Path) -> None:
+    a = choose(100, 10, [0, 1, 2])
+    assert len(set(a.tolist())) == 10 and np.array_equal(a, choose(100, 10, [0, 1, 2]))
+    assert np.array_equal(choose(5, 10, [0]), np.arange(5))
+    world = World.load(make_grid_world(tmp_path / "w"))
+    data = paths_dataset(world.split("train")[:3])
+    assert len(data) == 3 and not data.attention_mask.any()

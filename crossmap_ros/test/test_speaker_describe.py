@@ -1,0 +1,65 @@
+"""PathDescriber and `crossmap describe`: instructions for valid paths, clear errors for bad ones."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from train_worlds import make_grid_world
+
+from crossmap_ros.cli import main
+from crossmap_ros.model.describe import PathDescriber
+from crossmap_ros.train.dbt import DBTRun
+from crossmap_ros.train.dbt_config import dbt_preset
+from crossmap_ros.world.world import World
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    world = make_grid_world(tmp_path_factory.mktemp("grid"))
+    out = tmp_path_factory.mktemp("dbt")
+    DBTRun(dbt_preset("tiny", epochs=1), world, out, progress=False).run()
+    return world, out / "cmt"
+
+
+def test_describer_writes_an_instruction_for_a_valid_path(trained) -> None:
+    world_dir, cmt = trained
+    world = World.load(world_dir)
+    describer = PathDescriber.from_checkpoints(cmt, device="cpu")
+    assert describer.cmt is not None  # the CMS reads the CMT's o_a
+    for beam in (1, 3):
+        text = describer.describe(world, "g2", ["g2_00", "g2_01", "g2_11"], beam_size=beam)
+        assert isinstance(text, str) and text.strip()
+    assert describer.describe(world, "g2", ["g2_00"]).strip()  # a one-node path (just STOP)
+
+
+def test_describer_rejects_unknown_nodes_and_non_edges(trained) -> None:
+    world_dir, cmt = trained
+    world = World.load(world_dir)
+    describer = PathDescriber.from_checkpoints(cmt, cmt / "speaker")
+    with pytest.raises(ValueError, match=r"unknown node id 'g2_99' in scan g2"):
+        describer.describe(world, "g2", ["g2_00", "g2_99"])
+    with pytest.raises(ValueError, match=r"step 1: g2_01 -> g2_22 is not an edge of scan g2"):
+        describer.describe(world, "g2", ["g2_00", "g2_01", "g2_22"])
+    with pytest.raises(ValueError, match="unknown scan 'nope'"):
+        describer.describe(world, "nope", ["g2_00"])
+    with pytest.raises(ValueError, match="empty"):
+        describer.describe(world, "g2", [])
+
+
+def test_cli_describe(trained, capsys: pytest.CaptureFixture[str]) -> None:
+    world_dir, cmt = trained
+    base = ["describe", "--checkpoint", str(cmt), "--world", str(world_dir), "--beam", "2"]
+    assert main([*base, "--path", "g3_00,g3_10,g3_20"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scan"] == "g3" and out["instruction"].strip() and out["human"] == []
+    assert main([*base, "--path-id", str(World.load(world_dir).split("val_unseen")[0].path_id)]) == 0
+    assert json.loads(capsys.readouterr().out)["human"]
+    assert main([*base, "--path", "g3_00,g3_22"]) == 2
+    assert "step 0: g3_00 -> g3_22 is not an edge" in capsys.readouterr().err
+    assert main([*base, "--path", "zz_00,g3_10"]) == 2
+    assert "unknown node id 'zz_00'" in capsys.readouterr().err
