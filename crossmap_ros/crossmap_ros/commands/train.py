@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
+from crossmap_ros.train.dbt_cli import add_dbt_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,6 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process (1 is fastest here)")
     parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
+    add_dbt_arguments(parser)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -89,6 +91,10 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
 def run(args: argparse.Namespace) -> int:
     if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
         return _relaunch(args.nproc)
+    if args.phase == "dbt":
+        from crossmap_ros.train.dbt_cli import run_dbt
+
+        return run_dbt(args)
     from crossmap_ros.train.trainer import RunOptions, train
 
     config, model, ablation = resolve_config(args)
