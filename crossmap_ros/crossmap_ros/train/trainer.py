@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,6 +122,7 @@ class Trainer:
         elif self.info.is_main:
             for name in ("train.csv", "eval.csv"):
                 (self.out / name).unlink(missing_ok=True)
+        if self.info.is_main:  # the effective config (a resume may extend updates or phases)
             self._write_run_json()
         self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS) if self.info.is_main else None
         self.eval_log = CsvLog(self.out / "eval.csv", EVAL_FIELDS) if self.info.is_main else None
@@ -157,8 +159,12 @@ class Trainer:
 
     # ----- training ----------------------------------------------------------------------
     def _loop(self) -> None:
+        """Train until `updates`, the time budget, or SIGTERM/SIGINT (all end with a checkpoint)."""
         c = self.config
         start = time.monotonic()
+        interrupted = []
+        previous = {sig: signal.signal(sig, lambda *_: interrupted.append(True))
+                    for sig in (signal.SIGTERM, signal.SIGINT)}
         bar = tqdm(total=c.updates, initial=self.update, desc="train", mininterval=5.0,
                    disable=not (self.info.is_main and self.options.progress))
         self.model.train()
@@ -177,7 +183,7 @@ class Trainer:
                                        "episodes_per_s": f"{eps:.2f}", "train_seconds": f"{self.train_seconds:.1f}"})
             out_of_time = self.options.max_minutes is not None and (
                 time.monotonic() - start > 60.0 * self.options.max_minutes)
-            stop = dist_utils.any_true(out_of_time, self.info, self.device)
+            stop = dist_utils.any_true(out_of_time or bool(interrupted), self.info, self.device)
             if self.update % c.eval_every == 0 or self.update == c.updates or stop:
                 self._periodic_evaluation()
             if self.update % c.checkpoint_every == 0 or self.update == c.updates or stop:
@@ -185,6 +191,8 @@ class Trainer:
             if stop:
                 break
         bar.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
     def _train_step(self) -> tuple[float, str]:
         c, info = self.config, self.info
