@@ -51,7 +51,8 @@ def test_lambda_zero_admits_generated_data_and_augmentation(world_dir: Path, tmp
     assert [int(r["aug_labeled"]) for r in epochs[1:]] == [6, 6]
     assert all(int(r["gt_passed"]) == int(r["gt_generated"]) == 6 for r in epochs[1:])
     finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
-    assert all(int(r["synthetic_rows"]) == 3 for r in finetune)
+    # each epoch: 6 GT + 6 aug pairs over 3 updates = 4 per update, capped at half the batch (3)
+    assert [int(r["synthetic_rows"]) for r in finetune] == [3] * 6
     results = json.loads((tmp_path / "r" / "results.json").read_text())
     assert set(results["speaker"]) == {"val_seen", "val_unseen"}
     assert "SPICE_approx_100" in results["speaker"]["val_unseen"]
@@ -134,3 +135,18 @@ def test_cli_runs_ablation_variants(world_dir: Path, tmp_path: Path, variant: st
     if variant == "bt":
         assert results["speaker_seconds"] > 0
         assert [int(r["aug_labeled"]) for r in _rows(out / "epochs.csv")[1:]] == [12, 12]
+
+
+def test_synthetic_share_spreads_the_pool_over_the_epoch(world_dir: Path, tmp_path: Path) -> None:
+    """Only the GT pairs (no augmentation: its gate is shut) -> 6 pairs / 3 updates = 2 per update."""
+    run = DBTRun(dbt_preset("tiny", lam=0.0, epochs=1), world_dir, tmp_path / "r", progress=False)
+    run._end_epoch_real = run._end_epoch
+
+    def shut_gate(epoch: int) -> None:
+        run._end_epoch_real(epoch)
+        run.state.aug_enabled = False
+
+    run._end_epoch = shut_gate
+    run.run()
+    finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
+    assert [int(r["synthetic_rows"]) for r in finetune] == [2, 2, 2]

@@ -5,7 +5,7 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
   type2  CMT without DBT (path masking in pre-training)
   bt     BT-only: a speaker trained separately on ground truth (raw path features, generation loss
          only, as in Speaker-Follower) labels the augmentation paths once; the CMT trains type2-style
-         with half of each fine-tuning batch drawn from those pairs
+         with part of each fine-tuning batch drawn from those pairs (see `_finetune_step`)
   dbt    full CMT: mutual pre-training of CMT and CMS on ground truth, then per epoch
          (1) the CMS learns from the o_a of the CMT's sampled rollouts that reached the goal,
          (2) CMS instructions for ground-truth train paths with SPICE_approx >= lambda train the CMT,
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,10 +212,14 @@ class DBTRun:
         return torch.nn.functional.cross_entropy(self.cmt(batch).logits[valid], targets[valid])
 
     def _finetune_step(self) -> dict[str, Any]:
-        """Sampled rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes."""
+        """Sampled rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes.
+
+        Each synthetic pair is drawn about once per epoch (the epoch's pool spread over its
+        updates), at most half the batch, so the CMT sees as many episodes per update as without DBT.
+        """
         c, s, train = self.config, self.state, self.data["train"]
         syn = self.synthetic
-        n_syn = c.batch_size // 2 if syn is not None else 0
+        n_syn = 0 if syn is None else min(c.batch_size // 2, math.ceil(len(syn) / c.epoch_updates))
         n_gt = c.batch_size - n_syn
         rows = epoch_batches(len(train), n_gt, s.update, c.seed)
         self.cmt.train()
