@@ -43,17 +43,23 @@ def _run(world: Path, out: Path, **overrides) -> DBTRun:
     return run
 
 
-def test_lambda_zero_admits_generated_data_and_augmentation(world_dir: Path, tmp_path: Path) -> None:
-    _run(world_dir, tmp_path / "r", lam=0.0)
-    epochs = _rows(tmp_path / "r" / "epochs.csv")
+@pytest.fixture(scope="module")
+def lam0(world_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> DBTRun:
+    """One uninterrupted run with lambda 0 (every generated instruction passes)."""
+    return _run(world_dir, tmp_path_factory.mktemp("lam0") / "r", lam=0.0)
+
+
+def test_lambda_zero_admits_generated_data_and_augmentation(lam0: DBTRun) -> None:
+    out = lam0.out
+    epochs = _rows(out / "epochs.csv")
     assert [r["epoch"] for r in epochs] == ["0", "1", "2"]
     assert all(r["aug_enabled_next"] == "1" for r in epochs)  # val SPICE >= 0 always passes
     assert [int(r["aug_labeled"]) for r in epochs[1:]] == [6, 6]
     assert all(int(r["gt_passed"]) == int(r["gt_generated"]) == 6 for r in epochs[1:])
-    finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
+    finetune = [r for r in _rows(out / "train.csv") if r["phase"] == "finetune"]
     # each epoch: 6 GT + 6 aug pairs over 3 updates = 4 per update, capped at half the batch (3)
     assert [int(r["synthetic_rows"]) for r in finetune] == [3] * 6
-    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    results = json.loads((out / "results.json").read_text())
     assert set(results["speaker"]) == {"val_seen", "val_unseen"}
     assert "SPICE_approx_100" in results["speaker"]["val_unseen"]
 
@@ -98,29 +104,29 @@ def test_speaker_learns_only_from_successful_rollouts(world_dir: Path, tmp_path:
     assert sum(n for u, n in seen if u < c.pretrain_updates) == c.pretrain_updates * c.batch_size
 
     monkeypatch.setattr(dbt_module, "success_mask", lambda *a, **k: np.zeros(len(a[1]), dtype=bool))
-    run = DBTRun(dbt_preset("tiny", lam=101.0), world_dir, tmp_path / "none", progress=False)
+    run = DBTRun(dbt_preset("tiny", lam=101.0, epochs=1), world_dir, tmp_path / "none", progress=False)
     run.run()
     assert run.state.speaker_steps == c.pretrain_updates  # no success: no CMS update after pre-training
 
 
-def test_resume_continues_exactly(world_dir: Path, tmp_path: Path) -> None:
-    whole = _run(world_dir, tmp_path / "whole", lam=0.0)
+def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun) -> None:
+    whole = lam0
     for stop_at in (2, 6):  # in pre-training, then inside DBT epoch 1 (pools in the state)
         run = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                      resume=True)
         run._out_of_time = lambda start, run=run, stop_at=stop_at: run.state.update >= stop_at
         assert run.run() == {}
         assert run.state.update == stop_at
-    _run_resumed = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
+    resumed = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                           resume=True)
-    _run_resumed.run()
-    assert _run_resumed.state.update == whole.state.update
+    resumed.run()
+    assert resumed.state.update == whole.state.update
     for part in ("cmt", "cmt/speaker"):
-        a = load_file(str(tmp_path / "whole" / part / "model.safetensors"))
+        a = load_file(str(whole.out / part / "model.safetensors"))
         b = load_file(str(tmp_path / "split" / part / "model.safetensors"))
         for name in a:
             torch.testing.assert_close(a[name], b[name], msg=f"{part}: {name}")
-    assert _rows(tmp_path / "whole" / "train.csv")[-1]["cmt_loss"] == _rows(tmp_path / "split" / "train.csv")[-1]["cmt_loss"]
+    assert _rows(whole.out / "train.csv")[-1]["cmt_loss"] == _rows(tmp_path / "split" / "train.csv")[-1]["cmt_loss"]
     assert len(_rows(tmp_path / "split" / "epochs.csv")) == 3
 
 
