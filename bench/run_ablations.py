@@ -18,6 +18,7 @@ import argparse
 import csv
 import datetime as dt
 import json
+import os
 import shutil
 import statistics
 import subprocess
@@ -35,6 +36,7 @@ TEXT_METRICS = (("BLEU-4", "BLEU-4", 100), ("CIDEr", "CIDEr", 1), ("ROUGE-L", "R
                 ("SPICE_approx_100", "SPICE-approx", 1))
 MARKER = "<!-- DISCUSSION: text below this line is kept by `run_ablations.py aggregate` -->"
 MAX_TRAINING = 2
+JEMALLOC = "/usr/lib/x86_64-linux-gnu/libjemalloc.so.2"
 
 
 def training_processes() -> int:
@@ -61,10 +63,13 @@ def launch(variant: str, seed: int, args: argparse.Namespace, minutes: float | N
            "--seed", str(seed), "--world", str(args.world), "--out", str(out), "--resume", "--no-progress"]
     if minutes is not None:
         cmd += ["--max-minutes", f"{minutes:.1f}"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+    if Path(JEMALLOC).is_file():  # the allocator the main runs use: steadier on this CPU
+        env["LD_PRELOAD"] = JEMALLOC
     log = (out / "run.log").open("a")
     log.write(f"\n# {dt.datetime.now(dt.timezone.utc):%H:%M:%S} {' '.join(cmd)}\n")
     log.flush()
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO)
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO, env=env)
 
 
 def run_all(args: argparse.Namespace) -> int:
@@ -182,7 +187,8 @@ def aggregate(args: argparse.Namespace) -> int:
         "Same budget for every variant: "
         f"{dbt_cfg.get('pretrain_updates')} pre-training + {dbt_cfg.get('epochs')} x "
         f"{dbt_cfg.get('epoch_updates')} fine-tuning CMT updates of {dbt_cfg.get('batch_size')} episodes "
-        f"(small CMT, d=128), max {dbt_cfg.get('max_steps')} steps, lambda = {dbt_cfg.get('lam')} on 0..100. "
+        f"(CMT d={config.get('cmt_config', {}).get('hidden')}, {dbt_cfg.get('model_size')} preset), "
+        f"max {dbt_cfg.get('max_steps')} steps, lambda = {dbt_cfg.get('lam')} on 0..100. "
         f"Scores are on fixed subsets ({dbt_cfg.get('final_episodes')} instructions per split for navigation, "
         f"{dbt_cfg.get('final_paths')} paths per split for the speakers, greedy decoding), the same for all runs; "
         "mean ± sample std over seeds. SPICE-approx is `eval.spice_approx`, a SPICE-style scene-graph "
