@@ -349,6 +349,7 @@ class DBTRun:
         results = {
             "variant": c.variant, "seed": c.seed, "updates": s.update,
             "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
+            "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
             "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
         }
         (self.out / "results.json").write_text(json.dumps(results, indent=1))

@@ -35,7 +35,7 @@ class DBTConfig:
     aug_paths_per_epoch: int = 256
     """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
     bt_speaker_updates: int = 0
-    """Updates of BT-only's separate speaker (0: as many as the CMS gets in DBT)."""
+    """Updates of BT-only's separate speaker (0: one per CMT update, the most the CMS gets in DBT)."""
     max_steps: int = 15
     eval_episodes: int = 200
     """Instructions per val split for per-epoch CMT evaluation."""
