@@ -190,8 +190,10 @@ class Navigator(Node):
         if problem:
             self.get_logger().error(f"/nav_instruction ignored: {problem}")
             return
-        self._topic_runs += 1
-        self._submit(_Run(f"topic-{self._topic_runs}", msg.data.strip(), self._max_steps))
+        with self._lock:
+            self._topic_runs += 1
+            goal_id = f"topic-{self._topic_runs}"
+        self._submit(_Run(goal_id, msg.data.strip(), self._max_steps))
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
         problem = _instruction_problem(goal.instruction)
