@@ -128,12 +128,14 @@ def _nav_table(runs: dict[str, list[dict]]) -> list[str]:
 
 
 def _text_table(runs: dict[str, list[dict]]) -> list[str]:
-    head = "| speaker | seeds | " + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " |"
-    lines = [head, "|" + "---|" * (2 + len(SPLITS) * len(TEXT_METRICS))]
+    head = ("| speaker | seeds | speaker updates | "
+            + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " |")
+    lines = [head, "|" + "---|" * (3 + len(SPLITS) * len(TEXT_METRICS))]
     for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), ("bt", "separate speaker (raw path, GT only)")):
         cells = [_stat([r["speaker"][s][key] for r in runs[v]], scale, 2)
                  for s in SPLITS for key, _, scale in TEXT_METRICS]
-        lines.append(f"| {name} | {len(runs[v])} | " + " | ".join(cells) + " |")
+        updates = _stat([r.get("speaker_updates", 0) for r in runs[v]], 1.0, 0)
+        lines.append(f"| {name} | {len(runs[v])} | {updates} | " + " | ".join(cells) + " |")
     return lines
 
 
