@@ -264,9 +264,9 @@ class DBTRun:
                                    c.max_steps, self.device)
             keys = [str(train.items[r].episode.path_id) for r in rows]
             passed, scores = spice_filter(dict(zip(keys, texts)), {k: refs[k] for k in keys}, c.lam)
-            chosen = set(passed)
-            episodes = [train.items[r].episode for r, k in zip(rows, keys) if k in chosen]
-            s.gt_pool = [p.to_json() for p in label_pairs(episodes, [t for t, k in zip(texts, keys) if k in chosen], "gt")]
+            kept = [i for i, k in enumerate(keys) if k in set(passed)]
+            pairs = label_pairs([train.items[rows[i]].episode for i in kept], [texts[i] for i in kept], "gt")
+            s.gt_pool = [p.to_json() for p in pairs]
             s.aug_pool = []
             if s.aug_enabled:
                 idx = choose(len(self.aug_episodes), c.aug_paths_per_epoch, [c.seed, epoch, 3])
