@@ -152,12 +152,13 @@ def _panorama(node_id: str, values: np.ndarray, feature_dim: int = FEATURE_DIM) 
 
 def test_bad_panoramas_are_dropped_with_a_reason(at_start, client) -> None:
     nav = at_start["nav"]
-    client.publish_panorama(_panorama("a", np.zeros(10)))
     nan = np.zeros((36, FEATURE_DIM))
     nan[3, 2] = np.nan
-    client.publish_panorama(_panorama("a", nan))
-    assert wait_until(lambda: "do not fill num_views x feature_dim" in nav.log_text()
-                      and "features contain NaN or inf" in nav.log_text())
+    # One at a time: the panorama topic keeps only the latest sample (depth 1), by design.
+    for values, reason in ((np.zeros(10), "do not fill num_views x feature_dim"),
+                           (nan, "features contain NaN or inf")):
+        client.publish_panorama(_panorama("a", values))
+        assert wait_until(lambda r=reason: r in nav.log_text()), nav.log_text()[-2000:]
     assert client.reset_robot("a", SCAN).success  # a valid panorama of the robot's node again
     result = client.follow("walk", max_steps=1)
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a"

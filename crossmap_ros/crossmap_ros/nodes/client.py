@@ -99,7 +99,16 @@ class CrossMapClient:
             raise ServerUnavailable(f"navigator action server not available after {timeout_s:.0f} s")
         callback = (lambda msg: on_feedback(msg.feedback)) if on_feedback else None
         goal = FollowInstruction.Goal(instruction=instruction, max_steps=max_steps)
-        return self._wait(self._follow.send_goal_async(goal, feedback_callback=callback), timeout_s)
+        deadline = time.monotonic() + timeout_s
+        while True:  # resend: a goal sent while the server's answer path is still being discovered is lost
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise ServerUnavailable(f"navigator did not answer the goal within {timeout_s:.0f} s")
+            try:
+                return self._wait(self._follow.send_goal_async(goal, feedback_callback=callback),
+                                  min(remaining, 5.0))
+            except ServerUnavailable:
+                continue
 
     def result(self, goal_handle: Any, timeout_s: float = 120.0) -> FollowInstruction.Result:
         """Wait for a goal's result."""
