@@ -164,11 +164,12 @@ def test_bad_panoramas_are_dropped_with_a_reason(at_start, client) -> None:
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a"
 
 
-def test_unknown_node_aborts_with_the_map_servers_reason(at_start, client) -> None:
+def test_panorama_of_an_unknown_node_aborts_with_a_reason(at_start, client) -> None:
     client.publish_panorama(_panorama("ghost", np.ones((36, FEATURE_DIM))))
     assert client.wait_for(lambda: client.navigator_value("robot_node") == "ghost")  # it arrived
     result = client.follow("walk", max_steps=2)
-    assert result.reason == Result.REASON_ERROR and "unknown node 'ghost'" in result.message
+    assert result.reason == Result.REASON_ERROR, result.message
+    assert "no valid panorama of the robot's node a" in result.message and "'ghost'" in result.message
     assert client.reset_robot("a", SCAN).success
     assert client.follow("walk", max_steps=1).reason == Result.REASON_STEP_LIMIT
 

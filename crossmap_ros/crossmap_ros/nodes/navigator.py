@@ -262,11 +262,17 @@ class Navigator(Node):
         if info.truncated:
             notes = " (instruction truncated to its first 40 subwords)"
             self.get_logger().warning(f"[{run.goal_id}] instruction longer than 40 subwords: truncated")
-        pano = self._wait_panorama(run, lambda p: p.count > 0, "no valid panorama of the robot's node")
+        # The map server says where the robot is; the panorama must be of that node (a reset or
+        # an arrival may still be in flight, or a stray publisher may have sent another node's).
+        start, edges = self._adjacent_edges("")
+        pano = self._wait_panorama(run, lambda p: p.count > 0 and p.node_id == start,
+                                   f"no valid panorama of the robot's node {start} within "
+                                   f"{self._arrival_timeout:.1f} s")
         run.path, run.start_heading = [pano.node_id], pano.heading
         for step in range(run.max_steps):
             self._check_interrupts(run)
-            edges = self._adjacent_edges(pano.node_id)
+            if step > 0:
+                _node, edges = self._adjacent_edges(pano.node_id)
             decision = self._policy.step(pano.features, pano.heading, [
                 CandidateEdge(e.target_id, e.heading, e.elevation, e.distance) for e in edges])
             probability = decision.probabilities.get(decision.target_id or "STOP", 1.0)
@@ -307,13 +313,15 @@ class Navigator(Node):
                     self._check_interrupts(run)
                 remaining = deadline - time.monotonic()
                 if remaining <= 0 or self._closing:
+                    latest = f" (latest valid panorama: node {self._pano.node_id!r})" if self._pano.count else ""
                     extra = f"; last {self._pano.rejection}" if self._pano.rejection else ""
-                    raise _RunEnded(Result.REASON_ERROR, problem + extra)
+                    raise _RunEnded(Result.REASON_ERROR, problem + latest + extra)
                 self._lock.wait(min(remaining, _POLL_S))
             return self._pano
 
-    def _adjacent_edges(self, node_id: str) -> list[Edge]:
-        """Edges leaving `node_id` from the map server; _RunEnded(ERROR) when it is down or fails."""
+    def _adjacent_edges(self, node_id: str) -> tuple[str, list[Edge]]:
+        """(node, edges leaving it) from the map server, "" meaning the robot's node; _RunEnded(ERROR)
+        when the server is down or fails."""
         name = self._edges.srv_name
         if not self._edges.wait_for_service(timeout_sec=self._service_timeout):
             raise _RunEnded(Result.REASON_ERROR,
@@ -327,7 +335,7 @@ class Navigator(Node):
         response = future.result()
         if not response.success:
             raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
-        return list(response.edges)
+        return response.node_id, list(response.edges)
 
     # -- outputs -----------------------------------------------------------------------------------
     def _waypoint(self, run: _Run, edge: Edge) -> Waypoint:
