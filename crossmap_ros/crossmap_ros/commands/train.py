@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     length.add_argument("--updates", type=int, help="total optimizer updates (overrides the preset)")
     length.add_argument("--epochs", type=float, help="total epochs over the training instructions")
     parser.add_argument("--pretrain-updates", type=int, help="updates of teacher forcing + path masking")
+    parser.add_argument("--finetune-teacher-weight", type=float,
+                        help="weight of the teacher-forcing loss mixed into sampled fine-tuning (0: paper)")
     parser.add_argument("--batch-size", type=int, help="episodes per update and process")
     parser.add_argument("--lr", type=float)
     parser.add_argument("--betas", type=float, nargs=2, metavar=("B1", "B2"),
@@ -58,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-_OVERRIDES = ("updates", "pretrain_updates", "batch_size", "lr", "eval_every", "eval_episodes",
+_OVERRIDES = ("updates", "pretrain_updates", "finetune_teacher_weight", "batch_size", "lr", "eval_every", "eval_episodes",
               "checkpoint_every", "seed")
 
 

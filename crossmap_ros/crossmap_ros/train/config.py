@@ -39,6 +39,8 @@ class TrainConfig:
     """Total optimizer updates (pre-training + fine-tuning)."""
     pretrain_updates: int = 1000
     """Updates of teacher forcing + cross-modal path masking before sampled fine-tuning."""
+    finetune_teacher_weight: float = 0.0
+    """Weight of the pre-training loss added during fine-tuning (0: sampling only, as the paper)."""
     mask_prob: float = 0.15
     """Probability of masking each ground-truth action in path masking."""
     mask_weight: float = 1.0
@@ -70,7 +72,7 @@ PRESETS: dict[str, TrainConfig] = {
         eval_every=10, eval_episodes=16, checkpoint_every=5, log_every=1,
     ),
     "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200,
-                         eval_episodes=400),
+                         eval_episodes=400, finetune_teacher_weight=1.0),
     "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000),
 }
 

@@ -53,8 +53,18 @@ def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
 
 
 def finetune_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
-                  device: torch.device, generator: torch.Generator) -> torch.Tensor:
-    """Sampled rollout, then teacher cross-entropy at every node it visited."""
+                  device: torch.device, generator: torch.Generator, teacher_weight: float = 0.0,
+                  mask_prob: float = 0.15, mask_weight: float = 1.0) -> torch.Tensor:
+    """Sampled rollout, then teacher cross-entropy at every node it visited.
+
+    `teacher_weight` > 0 adds the pre-training loss on the same instructions: from a weak policy,
+    sampled paths wander for the whole step budget, STOP is rarely a target, and sampling alone
+    first unlearns stopping (measured on the embedded world), so the mixture keeps that signal.
+    """
     _, rec = rollout(model, env, data, rows, device, sample=True, generator=generator, record=True)
     assert rec is not None
-    return action_loss(model, rec, data, rows, device)
+    loss = action_loss(model, rec, data, rows, device)
+    if teacher_weight > 0:
+        loss = loss + teacher_weight * pretrain_loss(model, env, data, rows, device, mask_prob,
+                                                     mask_weight, generator)
+    return loss

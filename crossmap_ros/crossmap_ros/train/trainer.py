@@ -205,7 +205,8 @@ class Trainer:
                                  c.mask_weight, self.generator)
         else:
             phase = "finetune"
-            loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator)
+            loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator,
+                                 c.finetune_teacher_weight, c.mask_prob, c.mask_weight)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         dist_utils.average_gradients(self.model, info)
