@@ -199,10 +199,13 @@ def test_checkpoint_missing_or_mismatching(nodes, tiny_world, checkpoints, tmp_p
 
 def test_map_server_down_then_back(nodes, tiny_world, at_start, client) -> None:
     at_start["map"].stop()
+    assert client.wait_for(lambda: client.navigator_value("map_server") == "not available", timeout_s=30)
     result = client.follow("walk", max_steps=2)
     assert result.reason == Result.REASON_ERROR and "map server not available" in result.message
     assert at_start["nav"].running
     at_start["map"] = nodes.start("map_server", {"world": str(tiny_world), **MAP_PARAMS})
     client.wait_until_ready(timeout_s=30, speaker=False)
+    # The navigator discovers the new server on its own schedule; its diagnostics say when.
+    assert client.wait_for(lambda: client.navigator_value("map_server") == "available", timeout_s=30)
     result = client.follow("walk", max_steps=2)
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message

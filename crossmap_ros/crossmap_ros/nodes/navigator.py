@@ -391,6 +391,7 @@ class Navigator(Node):
             "instruction": active.instruction if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
             "robot_node": pano.node_id, "last_outcome": self._last_outcome,
+            "map_server": "available" if self._edges.service_is_ready() else "not available",
             "last_panorama_rejection": pano.rejection,
         }
         status = DiagnosticStatus(level=level, name="crossmap: navigator", message=message,
