@@ -17,7 +17,8 @@ def test_two_process_training(tmp_path: Path) -> None:
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
            "-m", "crossmap_ros.train", "--world", str(world), "--out", str(out), "--config", "tiny",
-           "--updates", "6", "--pretrain-updates", "3", "--checkpoint-every", "3", "--no-progress"]
+           "--updates", "6", "--pretrain-updates", "3", "--checkpoint-every", "3", "--no-progress",
+           "--finetune-teacher-weight", "1.0"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
