@@ -263,9 +263,3 @@ class Trainer:
             (self.out / "results.json").write_text(json.dumps(summary, indent=1))
         return summary
 
-
-def load_run(out: Path) -> tuple[TrainConfig, dict[str, Any]]:
-    """The config and run.json of an existing run folder."""
-    run = json.loads((Path(out) / "run.json").read_text())
-    return TrainConfig.from_dict(run["train_config"]), run
-
