@@ -40,6 +40,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     geo.add_argument("--quiet", action="store_true", help="no progress bar")
     geo.set_defaults(func=_geometry_features)
 
+    real = commands.add_parser("link-r2r", help="a world over the real Matterport graphs + R2R, linked in place")
+    real.add_argument("--data", type=Path, required=True, help="the shared data folder (matterport/, r2r/)")
+    real.add_argument("--out", type=Path, required=True, help="world directory to write (links + our features)")
+    real.set_defaults(func=_link_r2r)
+
     stats = commands.add_parser("stats", help="print JSON statistics of a world (or of real data)")
     source = stats.add_mutually_exclusive_group(required=True)
     source.add_argument("--world", type=Path, help="world directory (with world.json)")
@@ -89,6 +94,13 @@ def _geometry_features(args: argparse.Namespace) -> int:
     count = write_geometry_features(args.connectivity, args.out, args.scans, progress=not args.quiet)
     elapsed = time.perf_counter() - start
     print(f"wrote {count} viewpoints x 36 views x {GEOMETRY_FEATURE_DIM} features to {args.out} in {elapsed:.1f} s")
+    return 0
+
+
+def _link_r2r(args: argparse.Namespace) -> int:
+    from crossmap_ros.world.real_world import link_real_world
+
+    print(f"wrote {link_real_world(args.data, args.out)}")
     return 0
 
 
