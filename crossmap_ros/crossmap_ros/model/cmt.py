@@ -124,10 +124,7 @@ class CrossMapTransformer(nn.Module):
         super().__init__()
         self.config = c = config
         d = c.hidden
-        use_minilm = c.pretrained_words if pretrained_words is None else pretrained_words
-        self.words = SubwordEmbedding(
-            c.vocab_size, c.word_dim, d, c.max_tokens, c.dropout, use_minilm, c.freeze_words
-        )
+        self.words = SubwordEmbedding.for_config(c, d, pretrained_words)
         self.view_in = nn.Linear(c.view_dim + VIEW_ANGLE_DIM, d)
         self.view_cls = nn.Parameter(torch.zeros(d))
         self.lang_layers = nn.ModuleList(

@@ -47,6 +47,16 @@ def _check_heads(name: str, hidden: int, heads: int) -> None:
         raise ValueError(f"{name}: hidden ({hidden}) must be a positive multiple of heads ({heads})")
 
 
+def _check_words(name: str, config: Any) -> None:
+    """MiniLM's pretrained subwords fix the vocabulary and width of the word embedding."""
+    if config.pretrained_words and (
+        config.word_dim != MINILM_DIM or config.vocab_size != MINILM_VOCAB_SIZE
+    ):
+        raise ValueError(
+            f"{name}: MiniLM embeddings are {MINILM_VOCAB_SIZE}x{MINILM_DIM}, "
+            f"config asks for {config.vocab_size}x{config.word_dim}"
+        )
+
 @dataclass
 class CMTConfig(_JsonConfig):
     """CrossMap Transformer hyper-parameters (Table 1 of the paper for `paper()`)."""
@@ -71,13 +81,7 @@ class CMTConfig(_JsonConfig):
             raise ValueError("CMTConfig: view_dim, layers and max_actions must be positive")
         if not 0.0 <= self.dropout < 1.0 or not 0.0 <= self.env_dropout < 1.0:
             raise ValueError("CMTConfig: dropout rates must lie in [0, 1)")
-        if self.pretrained_words and (
-            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
-        ):
-            raise ValueError(
-                f"CMTConfig: MiniLM embeddings are {MINILM_VOCAB_SIZE}x{MINILM_DIM}, "
-                f"config asks for {self.vocab_size}x{self.word_dim}"
-            )
+        _check_words("CMTConfig", self)
 
     @classmethod
     def paper(cls, view_dim: int) -> CMTConfig:
@@ -108,10 +112,7 @@ class Seq2SeqConfig(_JsonConfig):
     def __post_init__(self) -> None:
         if self.view_dim <= 0 or self.hidden <= 0 or self.max_actions <= 0:
             raise ValueError("Seq2SeqConfig: view_dim, hidden and max_actions must be positive")
-        if self.pretrained_words and (
-            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
-        ):
-            raise ValueError("Seq2SeqConfig: MiniLM embeddings need word_dim 384, vocab 30522")
+        _check_words("Seq2SeqConfig", self)
 
     @classmethod
     def paper(cls, view_dim: int) -> Seq2SeqConfig:
@@ -147,10 +148,7 @@ class SpeakerConfig(_JsonConfig):
         _check_heads("SpeakerConfig", self.hidden, self.heads)
         if self.action_dim <= 0 or self.layers <= 0:
             raise ValueError("SpeakerConfig: action_dim and layers must be positive")
-        if self.pretrained_words and (
-            self.word_dim != MINILM_DIM or self.vocab_size != MINILM_VOCAB_SIZE
-        ):
-            raise ValueError("SpeakerConfig: MiniLM embeddings need word_dim 384, vocab 30522")
+        _check_words("SpeakerConfig", self)
 
     @classmethod
     def paper(cls, action_dim: int = 384) -> SpeakerConfig:

@@ -11,6 +11,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch import nn
@@ -123,6 +124,14 @@ class SubwordEmbedding(nn.Module):
     With `pretrained`, word, position (+ segment 0) and LayerNorm come from MiniLM so the model
     starts from MiniLM's subword space; `freeze` keeps the 30522-row word matrix fixed (CPU runs).
     """
+
+    @classmethod
+    def for_config(cls, config: Any, hidden: int, pretrained_words: bool | None) -> SubwordEmbedding:
+        """The embedding a model config asks for; `pretrained_words` overrides the config's
+        (False when weights will be loaded from a checkpoint, so MiniLM is not read)."""
+        pretrained = config.pretrained_words if pretrained_words is None else pretrained_words
+        return cls(config.vocab_size, config.word_dim, hidden, config.max_tokens, config.dropout,
+                   pretrained, config.freeze_words)
 
     def __init__(
         self,

@@ -66,11 +66,7 @@ class Seq2SeqAgent(nn.Module):
         super().__init__()
         self.config = c = config
         h = c.hidden
-        use_minilm = c.pretrained_words if pretrained_words is None else pretrained_words
-        self.words = SubwordEmbedding(
-            c.vocab_size, c.word_dim, c.word_dim, c.max_tokens, c.dropout, use_minilm,
-            c.freeze_words,
-        )
+        self.words = SubwordEmbedding.for_config(c, c.word_dim, pretrained_words)
         self.encoder = nn.LSTM(c.word_dim, h, batch_first=True)
         self.init_h = nn.Linear(h, h)
         self.init_c = nn.Linear(h, h)

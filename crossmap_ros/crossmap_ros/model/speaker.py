@@ -31,10 +31,7 @@ class CrossMapSpeaker(nn.Module):
         super().__init__()
         self.config = c = config
         d = c.hidden
-        use_minilm = c.pretrained_words if pretrained_words is None else pretrained_words
-        self.words = SubwordEmbedding(
-            c.vocab_size, c.word_dim, d, c.max_tokens, c.dropout, use_minilm, c.freeze_words
-        )
+        self.words = SubwordEmbedding.for_config(c, d, pretrained_words)
         self.path_in = nn.Linear(c.action_dim, d)
         self.path_pos = nn.Embedding(c.max_actions, d)
         self.segment = nn.Embedding(2, d)  # 0 = path, 1 = instruction
