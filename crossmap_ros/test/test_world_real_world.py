@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -15,8 +16,8 @@ def test_links_in_place_and_loads(shared_data: Path, tmp_path: Path) -> None:
     out = tmp_path / "r2r"
     link_real_world(shared_data, out, progress=False)
     assert (out / "connectivity").is_symlink() and (out / "r2r").is_symlink()
-    own_files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and not p.is_symlink()
-                       and not any(parent.is_symlink() for parent in p.relative_to(out).parents if parent != Path(".")))
+    # os.walk does not descend into the symlinked folders: what it lists is what we wrote.
+    own_files = sorted(str(Path(root, name).relative_to(out)) for root, _, names in os.walk(out) for name in names)
     assert own_files == ["features/geometry.tsv", "world.json"], own_files
     world = World.load(out)
     assert world.feature_dim == GEOMETRY_FEATURE_DIM

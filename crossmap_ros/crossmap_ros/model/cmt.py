@@ -109,6 +109,16 @@ class ActionCache:
         return ActionCache([(k[index], v[index]) for k, v in self.layers])
 
 
+def apply_env_mask(x: torch.Tensor, env: torch.Tensor | None, view_dim: int) -> torch.Tensor:
+    """Scale the first `view_dim` channels of x (B, ..., F[+k]) by the episode's env mask (B, F).
+
+    Shared by the CMT and the Seq2Seq baseline, so both see the same environment dropout."""
+    if env is None:
+        return x
+    env = env.view(env.shape[0], *([1] * (x.dim() - 2)), view_dim)
+    return torch.cat([x[..., :view_dim] * env, x[..., view_dim:]], dim=-1)
+
+
 def _shift(x: torch.Tensor) -> torch.Tensor:
     """x[:, t-1] at position t along the step axis (zeros at t = 0)."""
     return torch.cat([torch.zeros_like(x[:, :1]), x[:, :-1]], dim=1)
@@ -178,12 +188,7 @@ class CrossMapTransformer(nn.Module):
         return self.lang_ln(lang[:, 0]), self.vis_ln(v[:, 0])
 
     def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
-        """Scale the first F channels of x (..., F[+k]) by the episode's env mask (B, F)."""
-        if env is None:
-            return x
-        f = self.config.view_dim
-        env = env.view(env.shape[0], *([1] * (x.dim() - 2)), f)
-        return torch.cat([x[..., :f] * env, x[..., f:]], dim=-1)
+        return apply_env_mask(x, env, self.config.view_dim)
 
     # ----- action decoder -------------------------------------------------------------------
     def _score(

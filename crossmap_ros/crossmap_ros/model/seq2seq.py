@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .cmt import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM, NavBatch, NavOutput
+from .cmt import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM, NavBatch, NavOutput, apply_env_mask
 from .config import Seq2SeqConfig
 from .language import SubwordEmbedding
 
@@ -98,11 +98,7 @@ class Seq2SeqAgent(nn.Module):
         )
 
     def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
-        if env is None:
-            return x
-        f = self.config.view_dim
-        env = env.view(env.shape[0], *([1] * (x.dim() - 2)), f)
-        return torch.cat([x[..., :f] * env, x[..., f:]], dim=-1)
+        return apply_env_mask(x, env, self.config.view_dim)
 
     def step(
         self,

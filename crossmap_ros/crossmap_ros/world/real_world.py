@@ -24,7 +24,7 @@ def link_real_world(data_dir: str | Path, out_dir: str | Path, progress: bool = 
         "connectivity": data_dir / "matterport" / "connectivity",
         "r2r": data_dir / "r2r",
     }
-    for name, target in links.items():
+    for target in links.values():
         if not target.is_dir():
             raise FileNotFoundError(f"{data_dir}: expected the folder {target} (shared data layout)")
     out_dir.mkdir(parents=True, exist_ok=True)
