@@ -36,10 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pretrain-updates", type=int, help="updates of teacher forcing + path masking")
     parser.add_argument("--finetune-teacher-weight", type=float,
                         help="weight of the teacher-forcing loss mixed into sampled fine-tuning (0: paper)")
+    parser.add_argument("--finetune-teacher-mix", type=_probability,
+                        help="probability that a fine-tuning rollout step follows the teacher (DAgger; 0: paper)")
     parser.add_argument("--batch-size", type=int, help="episodes per update and process")
     parser.add_argument("--lr", type=float)
     parser.add_argument("--betas", type=float, nargs=2, metavar=("B1", "B2"),
-                        help="Adam betas (default as printed in Table 1: 0.99 0.9)")
+                        help="Adam betas (default 0.9 0.999; the paper preset keeps Table 1's printed 0.99 0.9)")
     parser.add_argument("--eval-every", type=int)
     parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
     parser.add_argument("--checkpoint-every", type=int)
@@ -53,6 +55,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_dbt_arguments(parser)
 
 
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
+    return value
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("train", help="train a navigation policy (CMT or Seq2Seq)",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -60,7 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-_OVERRIDES = ("updates", "pretrain_updates", "finetune_teacher_weight", "batch_size", "lr", "eval_every", "eval_episodes",
+_OVERRIDES = ("updates", "pretrain_updates", "finetune_teacher_weight", "finetune_teacher_mix", "batch_size", "lr", "eval_every", "eval_episodes",
               "checkpoint_every", "seed")
 
 

@@ -30,9 +30,11 @@ class TrainConfig:
     batch_size: int = 32
     """Episodes per update and per process (DDP: the global batch is this x world size)."""
     lr: float = 5e-4
-    betas: tuple[float, float] = (0.99, 0.9)
-    """Table 1 prints betas (0.99, 0.9): beta2 < beta1 is unusual (Adam's default is (0.9, 0.999))
-    and means a short second-moment memory; kept as printed, configurable here."""
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam's usual betas. Table 1 prints (0.99, 0.9), which breaks Adam's condition
+    beta1 < sqrt(beta2); measured on the embedded world (CMT small, 570 pre-training updates,
+    docs/RESULTS.md) it halves val_unseen SR (0.205 against 0.39), so only the `paper` preset
+    keeps it as printed."""
     weight_decay: float = 0.0
     grad_clip: float = 5.0
     updates: int = 3000
@@ -41,6 +43,9 @@ class TrainConfig:
     """Updates of teacher forcing + cross-modal path masking before sampled fine-tuning."""
     finetune_teacher_weight: float = 0.0
     """Weight of the pre-training loss added during fine-tuning (0: sampling only, as the paper)."""
+    finetune_teacher_mix: float = 0.0
+    """Probability that a fine-tuning rollout step executes the teacher's action instead of the
+    sampled one (DAgger's mixture; 0: sampling only, as the paper)."""
     mask_prob: float = 0.15
     """Probability of masking each ground-truth action in path masking."""
     mask_weight: float = 1.0
@@ -73,7 +78,8 @@ PRESETS: dict[str, TrainConfig] = {
     ),
     "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200,
                          eval_episodes=400, finetune_teacher_weight=1.0),
-    "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000),
+    "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000,
+                         betas=(0.99, 0.9)),
 }
 
 

@@ -22,7 +22,8 @@ class DBTConfig:
     batch_size: int = 32
     speaker_batch_size: int = 32
     lr: float = 5e-4
-    betas: tuple[float, float] = (0.99, 0.9)
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam's usual betas, as `TrainConfig.betas` (Table 1's printed (0.99, 0.9) learns at half speed)."""
     grad_clip: float = 5.0
     pretrain_updates: int = 300
     epochs: int = 4

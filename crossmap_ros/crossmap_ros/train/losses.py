@@ -54,14 +54,17 @@ def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
 
 def finetune_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
                   device: torch.device, generator: torch.Generator, teacher_weight: float = 0.0,
-                  mask_prob: float = 0.15, mask_weight: float = 1.0) -> torch.Tensor:
+                  mask_prob: float = 0.15, mask_weight: float = 1.0,
+                  teacher_mix: float = 0.0) -> torch.Tensor:
     """Sampled rollout, then teacher cross-entropy at every node it visited.
 
     `teacher_weight` > 0 adds the pre-training loss on the same instructions: from a weak policy,
     sampled paths wander for the whole step budget, STOP is rarely a target, and sampling alone
     first unlearns stopping (measured on the embedded world), so the mixture keeps that signal.
+    `teacher_mix` > 0 executes the teacher's action at that rate in the rollout (see `rollout`).
     """
-    _, rec = rollout(model, env, data, rows, device, sample=True, generator=generator, record=True)
+    _, rec = rollout(model, env, data, rows, device, sample=True, generator=generator, record=True,
+                     teacher_mix=teacher_mix)
     assert rec is not None
     loss = action_loss(model, rec, data, rows, device)
     if teacher_weight > 0:

@@ -28,8 +28,13 @@ def rollout(
     sample: bool = False,
     generator: torch.Generator | None = None,
     record: bool = False,
+    teacher_mix: float = 0.0,
 ) -> tuple[list[dict], StepRecord | None]:
-    """Run B episodes to STOP or env.max_steps; returns R2R trajectories (and the record)."""
+    """Run B episodes to STOP or env.max_steps; returns R2R trajectories (and the record).
+
+    `teacher_mix` > 0 (with `sample`) executes the teacher's action instead of the sampled one
+    with that probability per agent and step (DAgger's mixture policy): the agent still leaves
+    the reference path, but reaches the goal often enough for STOP to stay a target."""
     obs = env.reset(data.starts(rows))
     b = len(rows)
     input_ids, attention_mask = data.text(rows, device)
@@ -41,9 +46,10 @@ def rollout(
     while len(active):
         t = env.steps
         sub = obs.take(active)
+        teacher = env.teacher()[active] if rec is not None or teacher_mix > 0 else None
         if rec is not None:
             rec.put(active, np.full(len(active), t), sub)
-            rec.targets[active, t] = env.teacher()[active]
+            rec.targets[active, t] = teacher
         logits, _, cache = model.step(
             text, *(torch.from_numpy(a).to(device) for a in (
                 sub.views, sub.view_angles, sub.cand_feats, sub.cand_angles, sub.cand_mask,
@@ -53,6 +59,9 @@ def rollout(
         if sample:
             probs = torch.softmax(logits.float(), dim=-1).cpu()
             chosen = torch.multinomial(probs, 1, generator=generator).squeeze(1).numpy()
+            if teacher_mix > 0:
+                follow = torch.rand(len(active), generator=generator).numpy() < teacher_mix
+                chosen = np.where(follow, teacher, chosen)
         else:
             chosen = logits.argmax(dim=-1).cpu().numpy()
         actions = np.zeros(b, dtype=np.int64)
