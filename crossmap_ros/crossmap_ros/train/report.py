@@ -1,11 +1,18 @@
 """Markdown result rows from run folders, so docs/RESULTS.md is generated, not hand-copied.
 
   python -m crossmap_ros.train.report artifacts/runs/cmt_small artifacts/runs/seq2seq_small ...
+  python -m crossmap_ros.train.report RUNS --at-minutes 10 30 55   # same-time comparison
+  python -m crossmap_ros.train.report RUNS --at-updates 500 1000   # same-updates comparison
+
+The `--at-*` tables read each run's periodic evaluation (eval.csv, the fixed subset) and show
+the val_unseen SR of the last evaluation at or before each mark, so runs of different speeds
+compare at equal training time or equal updates.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,10 +40,42 @@ def rows(run: Path) -> list[str]:
     return out
 
 
+def curve_at(run: Path, marks: Sequence[float], key: str, split: str = "val_unseen") -> list[str]:
+    """SR of the last periodic evaluation with `key` (update or minutes) <= each mark.
+
+    '-' where the run has no evaluation that early, or ended before the mark."""
+    with (run / "eval.csv").open(newline="") as f:
+        evals = [r for r in csv.DictReader(f) if r["split"] == split]
+
+    def position(row: dict[str, str]) -> float:
+        return float(row["train_seconds"]) / 60 if key == "minutes" else int(row["update"])
+
+    out = []
+    for mark in marks:
+        seen = [r for r in evals if position(r) <= mark]
+        reached = bool(evals) and position(evals[-1]) >= mark
+        out.append(f"{float(seen[-1]['SR']):.3f} (u{seen[-1]['update']})" if seen and reached else "-")
+    return out
+
+
+def curve_table(runs: Sequence[Path], marks: Sequence[float], key: str) -> str:
+    unit = "min" if key == "minutes" else "updates"
+    lines = ["| run | " + " | ".join(f"{m:g} {unit}" for m in marks) + " |",
+             "|---|" + "---|" * len(marks)]
+    lines += [f"| {run.name} | " + " | ".join(curve_at(run, marks, key)) + " |" for run in runs]
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m crossmap_ros.train.report", description=__doc__)
     parser.add_argument("runs", nargs="+", type=Path, help="run folders with results.json")
+    marks = parser.add_mutually_exclusive_group()
+    marks.add_argument("--at-minutes", type=float, nargs="+", help="val_unseen SR (eval subset) at these training minutes")
+    marks.add_argument("--at-updates", type=int, nargs="+", help="val_unseen SR (eval subset) at these updates")
     args = parser.parse_args(argv)
+    if args.at_minutes or args.at_updates:
+        print(curve_table(args.runs, args.at_minutes or args.at_updates, "minutes" if args.at_minutes else "updates"))
+        return 0
     print(HEADER)
     for run in args.runs:
         print("\n".join(rows(run)))
