@@ -76,8 +76,10 @@ PRESETS: dict[str, TrainConfig] = {
         model_size="tiny", batch_size=8, updates=20, pretrain_updates=10, max_steps=10,
         eval_every=10, eval_episodes=16, checkpoint_every=5, log_every=1,
     ),
-    "small": TrainConfig(model_size="small", batch_size=32, updates=4000, pretrain_updates=1200,
-                         eval_episodes=400, finetune_teacher_weight=1.0),
+    # The recipe of docs/RESULTS.md: pre-training only (sampled fine-tuning unlearned STOP there),
+    # 3000 updates = about 55 min of one core for the CMT.
+    "small": TrainConfig(model_size="small", batch_size=32, updates=3000, pretrain_updates=3000,
+                         eval_every=200, eval_episodes=400, finetune_teacher_weight=1.0),
     "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000,
                          betas=(0.99, 0.9)),
 }
