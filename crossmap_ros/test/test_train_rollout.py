@@ -16,27 +16,27 @@ from crossmap_ros.world.world import World
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[World, NavEnv, InstructionDataset, torch.nn.Module]:
+def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[NavEnv, InstructionDataset, torch.nn.Module]:
     world = World.load(make_grid_world(tmp_path_factory.mktemp("grid")))
     tables = WorldTables.build(world)
     data = InstructionDataset.build(world.split("train"), InstructionTokenizer(), "none")
     config = TrainConfig(model_size="tiny", max_steps=10)
     torch.manual_seed(0)
     model = build_model("cmt", model_config("cmt", config, tables.feature_dim)).eval()
-    return world, NavEnv(tables, config.max_steps), data, model
+    return NavEnv(tables, config.max_steps), data, model
 
 
-def _goal_reached(world: World, data: InstructionDataset, rows: np.ndarray, trajectories: list[dict]) -> float:
+def _goal_reached(data: InstructionDataset, rows: np.ndarray, trajectories: list[dict]) -> float:
     goals = {e.instr_id: e.goal for e in data.starts(rows)}
     return float(np.mean([t["trajectory"][-1][0] == goals[t["instr_id"]] for t in trajectories]))
 
 
 def test_full_teacher_mix_walks_the_shortest_path(setup) -> None:
-    world, env, data, model = setup
+    env, data, model = setup
     rows = np.arange(min(32, len(data)))
     trajectories, rec = rollout(model, env, data, rows, torch.device("cpu"), sample=True,
                                 generator=torch.Generator().manual_seed(0), record=True, teacher_mix=1.0)
-    assert _goal_reached(world, data, rows, trajectories) == 1.0
+    assert _goal_reached(data, rows, trajectories) == 1.0
     assert rec is not None
     for b, t in enumerate(trajectories):  # one recorded step per visited node, the last is STOP
         assert int(rec.step_mask[b].sum()) == len(t["trajectory"])
@@ -45,13 +45,13 @@ def test_full_teacher_mix_walks_the_shortest_path(setup) -> None:
 
 def test_partial_teacher_mix_still_explores(setup) -> None:
     """An untrained policy alone rarely stops at the goal; half the steps from the teacher help."""
-    world, env, data, model = setup
+    env, data, model = setup
     rows = np.arange(min(64, len(data)))
     rates = []
     for mix in (0.0, 0.5):
         gen = torch.Generator().manual_seed(1)
         trajectories, _ = rollout(model, env, data, rows, torch.device("cpu"), sample=True,
                                   generator=gen, teacher_mix=mix)
-        rates.append(_goal_reached(world, data, rows, trajectories))
+        rates.append(_goal_reached(data, rows, trajectories))
     assert rates[1] > rates[0]
     assert rates[1] < 1.0

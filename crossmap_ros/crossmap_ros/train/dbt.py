@@ -41,14 +41,14 @@ from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_polic
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import CsvLog
 from crossmap_ros.train.dbt_config import DBTConfig
-from crossmap_ros.train.data import IGNORE, InstructionDataset, StepRecord, epoch_batches
+from crossmap_ros.train.data import InstructionDataset, epoch_batches
 from crossmap_ros.train.dbt_data import (
     Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
     synthetic_dataset,
 )
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories, score
-from crossmap_ros.train.losses import finetune_loss, pretrain_loss
+from crossmap_ros.train.losses import action_loss, finetune_loss, pretrain_loss
 from crossmap_ros.train.rollout import rollout
 from crossmap_ros.train.speaker_training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
@@ -204,13 +204,6 @@ class DBTRun:
             row.update(speaker_loss=f"{self._speaker_on(batch):.4f}", speaker_rows=len(rows))
         return row
 
-    def _replay_loss(self, rec: StepRecord, data: InstructionDataset, rows: np.ndarray) -> torch.Tensor:
-        """Teacher cross-entropy at every node a recorded rollout visited (one batched forward)."""
-        batch = rec.to_batch(*data.text(rows, self.device), self.device)
-        targets = torch.from_numpy(rec.targets).to(self.device)
-        valid = batch.step_mask & (targets != IGNORE)
-        return torch.nn.functional.cross_entropy(self.cmt(batch).logits[valid], targets[valid])
-
     def _finetune_step(self) -> dict[str, Any]:
         """Sampled rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes.
 
@@ -225,7 +218,7 @@ class DBTRun:
         self.cmt.train()
         trajectories, rec = rollout(self.cmt, self.env, train, rows, self.device, sample=True,
                                     generator=self.generator, record=True)
-        loss = self._replay_loss(rec, train, rows) * (n_gt / c.batch_size)
+        loss = action_loss(self.cmt, rec, train, rows, self.device) * (n_gt / c.batch_size)
         if syn is not None:
             syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
             loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device,
