@@ -13,6 +13,7 @@ from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
     client,
     nodes,
     tiny_world,
+    wait_until,
     write_checkpoint,
     write_speaker_checkpoint,
 )
@@ -34,4 +35,18 @@ def test_bringup_navigates_and_describes(nodes, tiny_world, client, tmp_path) ->
     assert client.wait_for(lambda: client.paths and list(client.paths[-1].path) == list(result.path))
     assert client.describe_path([]).success
     assert process.running
-    assert process.stop() == 0  # SIGTERM is a clean shutdown
+    assert process.stop() == 0, process.log_text()  # SIGTERM is a clean shutdown
+
+
+def test_sigterm_while_nodes_start_is_a_clean_shutdown(nodes, tiny_world, tmp_path) -> None:
+    """SIGTERM right after the map server is up, while the navigator still loads its model.
+
+    rclpy reports that shutdown as RCLError ("context is invalid") from the node being built;
+    it must still end the process with 0 and no traceback.
+    """
+    cmt = write_checkpoint(tmp_path / "walk")
+    write_speaker_checkpoint(cmt)
+    process = nodes.start("bringup", {"world": str(tiny_world), "checkpoint": str(cmt)}, params_file=CONFIG)
+    assert wait_until(lambda: "[map_server]: world" in process.log_text() or not process.running, 60)
+    assert process.stop() == 0, process.log_text()
+    assert "Traceback" not in process.log_text()

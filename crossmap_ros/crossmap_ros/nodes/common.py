@@ -71,6 +71,12 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     except StartupError as error:
         print(f"[FATAL] {error}", file=sys.stderr)
         return 1
+    except Exception:
+        # A SIGTERM that shuts the context down while a node is being built or the executor
+        # builds its wait set surfaces as RCLError ("context is invalid"), not as
+        # ExternalShutdownException: still a requested shutdown. Anything else is a crash.
+        if rclpy.ok():
+            raise
     finally:
         # Nodes release their blocked callbacks first: the executor's shutdown waits for them.
         for node in nodes:
