@@ -156,3 +156,18 @@ def test_synthetic_share_spreads_the_pool_over_the_epoch(world_dir: Path, tmp_pa
     run.run()
     finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
     assert [int(r["synthetic_rows"]) for r in finetune] == [2, 2, 2]
+
+
+def test_teacher_mix_one_makes_every_finetuning_rollout_reach_the_goal(world_dir: Path, tmp_path: Path) -> None:
+    """DAgger in the DBT loop: at mix 1 each rollout walks the teacher's path (and STOPs at the goal)."""
+    run = _run(world_dir, tmp_path / "mix1", lam=101.0, finetune_teacher_mix=1.0)
+    finetune = [r for r in _rows(tmp_path / "mix1" / "train.csv") if r["phase"] == "finetune"]
+    assert [int(r["rollout_success"]) for r in finetune] == [run.config.batch_size] * len(finetune)
+    _run(world_dir, tmp_path / "mix0", lam=101.0, finetune_teacher_mix=0.0)
+    untrained = [int(r["rollout_success"]) for r in _rows(tmp_path / "mix0" / "train.csv") if r["phase"] == "finetune"]
+    assert sum(untrained) < run.config.batch_size * len(untrained)
+
+
+def test_teacher_mix_out_of_range_is_rejected() -> None:
+    with pytest.raises(ValueError, match="finetune_teacher_mix"):
+        dbt_preset("tiny", finetune_teacher_mix=1.5)

@@ -7,11 +7,12 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
          only, as in Speaker-Follower) labels the augmentation paths once; the CMT trains type2-style
          with part of each fine-tuning batch drawn from those pairs (see `_finetune_step`)
   dbt    full CMT: mutual pre-training of CMT and CMS on ground truth, then per epoch
-         (1) the CMS learns from the o_a of the CMT's sampled rollouts that reached the goal,
+         (1) the CMS learns from the o_a of the CMT's fine-tuning rollouts that reached the goal,
          (2) CMS instructions for ground-truth train paths with SPICE_approx >= lambda train the CMT,
          (3) once the CMS's mean validation SPICE_approx passes lambda, it labels augmentation
              paths (R2R_aug.json) for the next epoch's CMT training.
-SPICE here is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
+Fine-tuning in every variant is DAgger-style (`DBTConfig.finetune_teacher_mix`), since plain
+sampled fine-tuning unlearns STOP here. SPICE here is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
 
 Output folder:
   run.json, train.csv (per update), epochs.csv (per epoch: filter counts, CMS and CMT val scores)
@@ -196,7 +197,7 @@ class DBTRun:
         rows = epoch_batches(len(train), c.batch_size, self.state.update, c.seed)
         self.cmt.train()
         loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
-                             0.0 if c.variant == "type1" else 1.0, self.generator)
+                             self._mask_weight, self.generator)
         row = {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         if c.variant == "dbt":
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
@@ -204,11 +205,18 @@ class DBTRun:
             row.update(speaker_loss=f"{self._speaker_on(batch):.4f}", speaker_rows=len(rows))
         return row
 
-    def _finetune_step(self) -> dict[str, Any]:
-        """Sampled rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes.
+    @property
+    def _mask_weight(self) -> float:
+        return 0.0 if self.config.variant == "type1" else 1.0
 
-        Each synthetic pair is drawn about once per epoch (the epoch's pool spread over its
-        updates), at most half the batch, so the CMT sees as many episodes per update as without DBT.
+    def _finetune_step(self) -> dict[str, Any]:
+        """DAgger rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes.
+
+        Rollouts sample the policy and follow the teacher at rate `finetune_teacher_mix`; the loss
+        is the teacher's cross-entropy at every visited node plus `finetune_teacher_weight` times
+        the pre-training loss, on GT and synthetic pairs alike. Each synthetic pair is drawn about
+        once per epoch (the epoch's pool spread over its updates), at most half the batch, so the
+        CMT sees as many episodes per update as without DBT.
         """
         c, s, train = self.config, self.state, self.data["train"]
         syn = self.synthetic
@@ -217,12 +225,18 @@ class DBTRun:
         rows = epoch_batches(len(train), n_gt, s.update, c.seed)
         self.cmt.train()
         trajectories, rec = rollout(self.cmt, self.env, train, rows, self.device, sample=True,
-                                    generator=self.generator, record=True)
-        loss = action_loss(self.cmt, rec, train, rows, self.device) * (n_gt / c.batch_size)
+                                    generator=self.generator, record=True, teacher_mix=c.finetune_teacher_mix)
+        loss = action_loss(self.cmt, rec, train, rows, self.device)
+        if c.finetune_teacher_weight > 0:
+            loss = loss + c.finetune_teacher_weight * pretrain_loss(
+                self.cmt, self.env, train, rows, self.device, c.mask_prob, self._mask_weight, self.generator)
+        loss = loss * (n_gt / c.batch_size)
         if syn is not None:
             syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
-            loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device,
-                                        self.generator) * (n_syn / c.batch_size)
+            loss = loss + finetune_loss(
+                self.cmt, self.env, syn, syn_rows, self.device, self.generator,
+                teacher_weight=c.finetune_teacher_weight, mask_prob=c.mask_prob,
+                mask_weight=self._mask_weight, teacher_mix=c.finetune_teacher_mix) * (n_syn / c.batch_size)
         row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
                                "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]

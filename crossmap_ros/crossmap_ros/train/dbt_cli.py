@@ -3,8 +3,9 @@
   crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
                  [--variant dbt|type1|type2|bt] [--lam 20] [--seed N] [--max-minutes M] [--resume]
 
-The shared flags (--world, --out, --seed, --batch-size, --lr, --max-minutes, --resume, --device,
---threads, --no-progress) mean what they mean for `crossmap train`; --config, --model, --ablation,
+The shared flags (--world, --out, --seed, --batch-size, --lr, --finetune-teacher-mix,
+--finetune-teacher-weight, --max-minutes, --resume, --device, --threads, --no-progress) mean
+what they mean for `crossmap train`; --config, --model, --ablation,
 --updates and the other navigation-only flags are ignored in this phase.
 """
 
@@ -40,7 +41,9 @@ def run_dbt(args: argparse.Namespace) -> int:
         config = load_dbt_config(args.out)
     else:
         overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
-                     "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs}
+                     "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
+                     "finetune_teacher_mix": args.finetune_teacher_mix,
+                     "finetune_teacher_weight": args.finetune_teacher_weight}
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

@@ -25,6 +25,11 @@ class DBTConfig:
     betas: tuple[float, float] = (0.9, 0.999)
     """Adam's usual betas, as `TrainConfig.betas` (Table 1's printed (0.99, 0.9) learns at half speed)."""
     grad_clip: float = 5.0
+    finetune_teacher_mix: float = 0.5
+    """DAgger mixture in fine-tuning rollouts, as `TrainConfig.finetune_teacher_mix`: plain sampled
+    fine-tuning unlearns STOP on the embedded world (SR 0.39 to 0.23 in 31 updates, docs/RESULTS.md)."""
+    finetune_teacher_weight: float = 1.0
+    """Weight of the teacher-forcing (+ path masking, unless type1) loss on the same instructions."""
     pretrain_updates: int = 300
     epochs: int = 4
     epoch_updates: int = 150
@@ -53,6 +58,8 @@ class DBTConfig:
             raise ValueError(f"unknown variant {self.variant!r}; choose from {VARIANTS}")
         if self.epochs < 0 or self.epoch_updates <= 0 or self.pretrain_updates < 0:
             raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
+        if not 0.0 <= self.finetune_teacher_mix <= 1.0 or self.finetune_teacher_weight < 0:
+            raise ValueError("need 0 <= finetune_teacher_mix <= 1 and finetune_teacher_weight >= 0")
 
     @property
     def updates(self) -> int:
