@@ -88,10 +88,10 @@ DBT_PRESETS: dict[str, DBTConfig] = {
                       pretrain_updates=4, epochs=2, epoch_updates=3, gt_paths_per_epoch=6,
                       aug_paths_per_epoch=6, max_steps=8, eval_episodes=8, eval_paths=4,
                       final_episodes=8, final_paths=4, checkpoint_every=2, lam=0.0),
-    "ablation": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=60, epochs=3,
-                          epoch_updates=30, gt_paths_per_epoch=64, aug_paths_per_epoch=128,
+    "ablation": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=250, epochs=3,
+                          epoch_updates=40, gt_paths_per_epoch=64, aug_paths_per_epoch=128,
                           eval_episodes=100, eval_paths=48, final_episodes=300, final_paths=100,
-                          checkpoint_every=30),
+                          checkpoint_every=50),
     "small": DBTConfig(),
 }
 
