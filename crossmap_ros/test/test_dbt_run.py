@@ -13,6 +13,8 @@ from safetensors.torch import load_file
 from train_worlds import make_grid_world
 
 from crossmap_ros.cli import main
+from crossmap_ros.model.checkpoint import weights_digest
+from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.train import dbt as dbt_module
 from crossmap_ros.train.dbt import DBTRun
 from crossmap_ros.train.dbt_config import dbt_preset
@@ -62,6 +64,9 @@ def test_lambda_zero_admits_generated_data_and_augmentation(lam0: DBTRun) -> Non
     results = json.loads((out / "results.json").read_text())
     assert set(results["speaker"]) == {"val_seen", "val_unseen"}
     assert "SPICE_approx_100" in results["speaker"]["val_unseen"]
+    state = json.loads((out / "cmt" / "speaker" / "trainer_state.json").read_text())
+    assert state["cmt_sha256"] == weights_digest(out / "cmt")  # `crossmap describe` checks it
+    assert PathDescriber.from_checkpoints(out / "cmt").cmt is not None
 
 
 def test_unreachable_lambda_rejects_everything_and_never_augments(world_dir: Path, tmp_path: Path) -> None:

@@ -3,6 +3,8 @@
   crossmap train --world DIR --config small --out DIR [--model cmt|seq2seq]
                  [--ablation none|no_language|no_vision] [--epochs N | --updates N]
                  [--max-minutes M] [--resume] [--nproc 2]
+  crossmap train --phase dbt ...      double back-translation and its ablations (train/dbt_cli.py)
+  crossmap train --phase speaker ...  a speaker alone, for a trained CMT (train/speaker_cli.py)
 
 `--nproc N` re-launches the same command under `torchrun --standalone --nproc_per_node N`
 (gloo on CPU, nccl on GPU); `python -m crossmap_ros.train ...` is the torchrun entry point.
@@ -22,6 +24,7 @@ from pathlib import Path
 
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.train.dbt_cli import add_dbt_arguments
+from crossmap_ros.train.speaker_cli import add_speaker_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     add_dbt_arguments(parser)
+    add_speaker_arguments(parser)
 
 
 def _probability(text: str) -> float:
@@ -106,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
         from crossmap_ros.train.dbt_cli import run_dbt
 
         return run_dbt(args)
+    if args.phase == "speaker":
+        from crossmap_ros.train.speaker_cli import run_speaker
+
+        return run_speaker(args)
     from crossmap_ros.train.trainer import RunOptions, train
 
     config, model, ablation = resolve_config(args)

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -181,3 +182,12 @@ def load_trainer_state(directory: str | Path) -> dict[str, Any] | None:
     path = Path(directory) / "trainer_state.json"
     _require(Path(directory) / "config.json")
     return json.loads(path.read_text()) if path.is_file() else None
+
+
+def weights_digest(directory: str | Path) -> str:
+    """sha256 of model.safetensors: ties a speaker to the exact CMT whose o_a it learned to read."""
+    digest = hashlib.sha256()
+    with _require(Path(directory) / "model.safetensors").open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from ..world.geometry import candidate_angle_features, view_index
-from .checkpoint import CheckpointError, load_model, load_trainer_state
+from .checkpoint import CheckpointError, load_model, load_trainer_state, weights_digest
 from .cmt import CrossMapTransformer
 from .language import InstructionTokenizer
 from .layers import causal_mask
@@ -80,7 +80,8 @@ class PathDescriber:
         speaker = load_model(speaker_dir, device)
         if not isinstance(speaker, CrossMapSpeaker):
             raise CheckpointError(f"{speaker_dir}: not a speaker checkpoint")
-        kind = (load_trainer_state(speaker_dir) or {}).get("features", "cmt_o_a")
+        state = load_trainer_state(speaker_dir) or {}
+        kind = state.get("features", "cmt_o_a")
         if kind not in FEATURE_KINDS:
             raise CheckpointError(f"{speaker_dir}: unknown speaker features {kind!r}")
         cmt = None
@@ -91,6 +92,10 @@ class PathDescriber:
             if cmt.config.hidden != speaker.config.action_dim:
                 raise CheckpointError(f"{speaker_dir}: speaker reads {speaker.config.action_dim}-d o_a, "
                                       f"CMT {cmt_dir} has hidden {cmt.config.hidden}")
+            expected = state.get("cmt_sha256")
+            if expected and expected != weights_digest(cmt_dir):
+                raise CheckpointError(f"{speaker_dir}: speaker learned the o_a of another CMT "
+                                      f"({state.get('cmt', 'unknown')}), not of {cmt_dir}")
         return cls(speaker, cmt, device)
 
     def describe_tokens(self, tokens: np.ndarray, beam_size: int = 3) -> str:

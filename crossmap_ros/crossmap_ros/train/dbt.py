@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint
+from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint, weights_digest
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
@@ -351,7 +351,8 @@ class DBTRun:
                                        "variant": c.variant})
         if self.speaker is not None:
             save_checkpoint(policy / "speaker", self.speaker, trainer_state={
-                "features": "cmt_o_a" if c.variant == "dbt" else "raw_actions", "variant": c.variant})
+                "features": "cmt_o_a" if c.variant == "dbt" else "raw_actions", "variant": c.variant,
+                **({"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)} if c.variant == "dbt" else {})})
         rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
         results = {
             "variant": c.variant, "seed": c.seed, "updates": s.update,

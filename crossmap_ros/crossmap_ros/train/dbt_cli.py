@@ -17,14 +17,15 @@ import json
 
 from crossmap_ros.train.dbt_config import DBT_PRESETS, VARIANTS, dbt_preset, load_dbt_config
 
-PHASES = ("nav", "dbt")
+PHASES = ("nav", "dbt", "speaker")
 
 
 def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("double back-translation (--phase dbt)")
     group.add_argument("--phase", default="nav", choices=PHASES,
                        help="nav: pre-train + fine-tune one policy; dbt: CMT + CMS by double "
-                            "back-translation, or one of its ablations (--variant)")
+                            "back-translation, or one of its ablations (--variant); speaker: a "
+                            "speaker alone, for a trained CMT (--cmt)")
     group.add_argument("--dbt-config", default="small", choices=sorted(DBT_PRESETS), help="DBT preset")
     group.add_argument("--variant", default="dbt", choices=VARIANTS,
                        help="dbt (full CMT), type1 (no DBT, no path masking), type2 (no DBT), "

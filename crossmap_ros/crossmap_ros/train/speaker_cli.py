@@ -1,0 +1,57 @@
+"""`crossmap train --phase speaker`: the speaker flags and their dispatch (torch imported only to run).
+
+  crossmap train --phase speaker --world DIR --out DIR --cmt CMT_CHECKPOINT
+                 [--speaker-features cmt_o_a|raw_actions] [--speaker-size small|paper|tiny]
+                 [--updates 2000] [--eval-every 250] [--max-minutes M] [--resume]
+
+The shared flags (--world, --out, --updates, --eval-every, --checkpoint-every, --batch-size, --lr,
+--seed, --max-minutes, --resume, --device, --threads, --no-progress) mean what they mean for
+`crossmap train`. Then `crossmap describe --checkpoint CMT_CHECKPOINT --speaker DIR/speaker ...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from crossmap_ros.train.speaker_run_config import FEATURES, SpeakerRunConfig
+
+SIZES = ("tiny", "small", "paper")
+
+
+def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("speaker alone (--phase speaker)")
+    group.add_argument("--cmt", type=Path, help="trained CMT checkpoint whose o_a the CMS reads")
+    group.add_argument("--speaker-features", default="cmt_o_a", choices=FEATURES,
+                       help="cmt_o_a: the CMS (alternating masks); raw_actions: Speaker-Follower style")
+    group.add_argument("--speaker-size", default="small", choices=SIZES)
+    group.add_argument("--eval-paths", type=int, help="paths per val split in periodic evaluation")
+
+
+def run_speaker(args: argparse.Namespace) -> int:
+    """Build the config (or reload it on --resume) and run."""
+    from crossmap_ros.train.speaker_run import SpeakerRun
+
+    run_json = args.out / "run.json"
+    cmt = args.cmt
+    if args.resume and run_json.is_file():
+        saved = json.loads(run_json.read_text())
+        config = SpeakerRunConfig.from_dict(saved["speaker_config"])
+        cmt = Path(saved["cmt"]) if saved.get("cmt") else None
+    else:
+        overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,
+                     "eval_every": args.eval_every, "eval_paths": args.eval_paths,
+                     "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
+                     "lr": args.lr, "seed": args.seed}
+        config = SpeakerRunConfig(**{k: v for k, v in overrides.items() if v is not None})
+    run = SpeakerRun(config, args.world, args.out, cmt, device=args.device, resume=args.resume,
+                     max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)
+    results = run.run()
+    if results:
+        print(json.dumps(results["speaker"], indent=1))
+    else:
+        print(json.dumps({"stopped_at_update": run.update, "resume": "add --resume",
+                          "config": dataclasses.asdict(config)}, indent=1))
+    return 0

@@ -1,0 +1,195 @@
+"""`crossmap train --phase speaker`: a speaker trained on ground truth for a fixed, trained navigator.
+
+Why apart from DBT: the DBT loop trains its CMS on a CMT that is itself still learning, for no
+more updates than the CMT gets. The speaker a robot ships (`crossmap describe`, the speaker node)
+should read the o_a of the navigator it ships with, and may need many more updates than the
+navigator. This run keeps the CMT frozen and trains only the speaker:
+  cmt_o_a      the CMS on o_a(t) of the given CMT, causal and bidirectional masks alternating
+  raw_actions  a Speaker-Follower-style speaker on the raw action tokens, causal loss only
+The best checkpoint by mean val SPICE-approx (of val_seen and val_unseen subsets) is kept.
+
+Output folder:
+  run.json, train.csv (per update), eval.csv (per evaluation)
+  last/     resumable: the speaker with its optimizer, speaker_state.json (counters, RNG)
+  speaker/  the best speaker; its trainer_state names the CMT and that CMT's weights digest
+  results.json  the best speaker's text scores on fixed val subsets
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from crossmap_ros.model.checkpoint import (
+    CheckpointError, load_model, load_optimizer_state, save_checkpoint, weights_digest,
+)
+from crossmap_ros.model.cmt import CrossMapTransformer
+from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.speaker import CrossMapSpeaker
+from crossmap_ros.train.checkpointing import _replace_dir, rng_state, set_rng_state
+from crossmap_ros.train.curves import CsvLog
+from crossmap_ros.train.data import InstructionDataset, epoch_batches
+from crossmap_ros.train.env import WorldTables
+from crossmap_ros.train.speaker_run_config import SpeakerRunConfig
+from crossmap_ros.train.speaker_training import (
+    CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
+    speaker_batch, speaker_config, speaker_update,
+)
+from crossmap_ros.world.world import World
+
+VAL_SPLITS = ("val_seen", "val_unseen")
+TRAIN_FIELDS = ("update", "mode", "loss", "train_seconds")
+EVAL_FIELDS = ("update", "val_seen_SPICE", "val_unseen_SPICE", "val_seen_BLEU4", "val_unseen_BLEU4",
+               "val_seen_CIDEr", "val_unseen_CIDEr", "best", "train_seconds")
+
+
+class SpeakerRun:
+    """Train (or resume) one speaker; `run()` returns results.json's content, {} when out of time."""
+
+    def __init__(self, config: SpeakerRunConfig, world: Path, out: Path, cmt: Path | None,
+                 device: str = "cpu", resume: bool = False, max_minutes: float | None = None,
+                 progress: bool = True, threads: int = 1) -> None:
+        torch.set_num_threads(threads)
+        self.config, self.out, self.resume = config, Path(out), resume
+        self.max_minutes, self.progress = max_minutes, progress
+        self.device = torch.device(device)
+        self.world_dir = Path(world)
+        self.world = World.load(self.world_dir)
+        self.tables = WorldTables.build(self.world)
+        self.tokenizer = InstructionTokenizer()
+        self.data = {s: InstructionDataset.build(self.world.split(s), self.tokenizer)
+                     for s in ("train", *VAL_SPLITS)}
+        self.cmt_dir, self.cmt_digest = None, None
+        self.features: PathFeatures = RawPathFeatures()
+        dim = self.tables.feature_dim + 5
+        if config.features == "cmt_o_a":
+            self.cmt_dir, model = _load_cmt(cmt, self.tables.feature_dim, self.device)
+            self.cmt_digest = weights_digest(self.cmt_dir)
+            self.features, dim = CMTPathFeatures(model), model.config.hidden
+        torch.manual_seed(config.seed)
+        self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps)).to(self.device)
+        self.optimizer = torch.optim.Adam([p for p in self.speaker.parameters() if p.requires_grad],
+                                          lr=config.lr, betas=config.betas)
+        self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
+        self.update, self.train_seconds, self.best = 0, 0.0, -1.0
+
+    def run(self) -> dict[str, Any]:
+        self.out.mkdir(parents=True, exist_ok=True)
+        if self.resume and (self.out / "last" / "speaker_state.json").is_file():
+            self._load()
+        else:
+            for name in ("train.csv", "eval.csv", "results.json"):
+                (self.out / name).unlink(missing_ok=True)
+            run = {"speaker_config": dataclasses.asdict(self.config), "world": str(self.world_dir.resolve()),
+                   "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
+                   "cmt_sha256": self.cmt_digest}
+            (self.out / "run.json").write_text(json.dumps(run, indent=1))
+        self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS)
+        self.eval_log = CsvLog(self.out / "eval.csv", EVAL_FIELDS)
+        return self._finish() if self._loop() else {}
+
+    def _loop(self) -> bool:
+        c, train = self.config, self.data["train"]
+        start = time.monotonic()
+        bidirectional = c.features == "cmt_o_a"
+        bar = tqdm(total=c.updates, initial=self.update, desc=f"speaker:{c.features}", mininterval=5.0,
+                   disable=not self.progress)
+        while self.update < c.updates:
+            tic = time.perf_counter()
+            rows = epoch_batches(len(train), c.batch_size, self.update, c.seed)
+            batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
+                                  train, rows, self.device)
+            mode = mode_for(self.update, bidirectional)
+            loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip)
+            if not np.isfinite(loss):
+                raise FloatingPointError(f"speaker loss is {loss} at update {self.update + 1}; lower --lr")
+            self.update += 1
+            self.train_seconds += time.perf_counter() - tic
+            self.train_log.append({"update": self.update, "mode": mode, "loss": f"{loss:.4f}",
+                                   "train_seconds": f"{self.train_seconds:.1f}"})
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss:.3f}", best_spice=f"{self.best:.2f}")
+            if self.update % c.eval_every == 0 or self.update == c.updates:
+                self._evaluate()
+            out_of_time = self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
+            if self.update % c.checkpoint_every == 0 or out_of_time or self.update == c.updates:
+                self._checkpoint()
+            if out_of_time and self.update < c.updates:
+                bar.close()
+                return False
+        bar.close()
+        return True
+
+    def _scores(self, paths: int) -> dict[str, dict[str, float]]:
+        return {split: evaluate_speaker(self.speaker, self.features, self.tokenizer, self.tables,
+                                        self.data[split], self.config.max_steps, self.device, paths)[0]
+                for split in VAL_SPLITS}
+
+    def _evaluate(self) -> None:
+        """Score on fixed val subsets; a new best (mean SPICE-approx) replaces speaker/."""
+        text = self._scores(self.config.eval_paths)
+        mean_spice = float(np.mean([text[s]["SPICE_approx_100"] for s in VAL_SPLITS]))
+        improved = mean_spice > self.best
+        if improved:
+            self.best = mean_spice
+            self._save_speaker(self.out / "speaker")
+        row: dict[str, Any] = {"update": self.update, "best": int(improved),
+                               "train_seconds": f"{self.train_seconds:.1f}"}
+        for s in VAL_SPLITS:
+            row.update({f"{s}_SPICE": f"{text[s]['SPICE_approx_100']:.2f}",
+                        f"{s}_BLEU4": f"{text[s]['BLEU-4']:.4f}", f"{s}_CIDEr": f"{text[s]['CIDEr']:.4f}"})
+        self.eval_log.append(row)
+
+    def _save_speaker(self, directory: Path) -> None:
+        tmp = directory.with_name(directory.name + ".tmp")
+        save_checkpoint(tmp, self.speaker, trainer_state={
+            "features": self.config.features, "update": self.update,
+            "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()), "cmt_sha256": self.cmt_digest})
+        _replace_dir(tmp, directory)
+
+    def _finish(self) -> dict[str, Any]:
+        """Scores of the best speaker on the final (larger) fixed subsets."""
+        self.speaker.load_state_dict(load_model(self.out / "speaker", self.device).state_dict())
+        results = {"features": self.config.features, "updates": self.update,
+                   "best_update": json.loads((self.out / "speaker" / "trainer_state.json").read_text())["update"],
+                   "train_seconds": round(self.train_seconds, 1), "speaker": self._scores(self.config.final_paths)}
+        (self.out / "results.json").write_text(json.dumps(results, indent=1))
+        return results
+
+    def _checkpoint(self) -> None:
+        tmp = self.out / "last.tmp"
+        save_checkpoint(tmp, self.speaker, self.optimizer)
+        state = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best,
+                 "rng": rng_state(self.generator)}
+        (tmp / "speaker_state.json").write_text(json.dumps(state))
+        _replace_dir(tmp, self.out / "last")
+
+    def _load(self) -> None:
+        last = self.out / "last"
+        self.speaker.load_state_dict(load_model(last, self.device).state_dict())
+        load_optimizer_state(last, self.optimizer, self.device)
+        state = json.loads((last / "speaker_state.json").read_text())
+        self.update, self.train_seconds, self.best = state["update"], state["train_seconds"], state["best"]
+        set_rng_state(state["rng"], self.generator)
+        for name, fields in (("train.csv", TRAIN_FIELDS), ("eval.csv", EVAL_FIELDS)):
+            if (self.out / name).exists():
+                CsvLog(self.out / name, fields).truncate_after(self.update)
+
+
+def _load_cmt(cmt: Path | None, feature_dim: int, device: torch.device) -> tuple[Path, CrossMapTransformer]:
+    """The navigator whose o_a the CMS reads; errors name the folder and what is wrong."""
+    if cmt is None:
+        raise ValueError("--cmt CHECKPOINT is required for cmt_o_a features (or use --speaker-features raw_actions)")
+    model = load_model(cmt, device)
+    if not isinstance(model, CrossMapTransformer):
+        raise CheckpointError(f"{cmt}: the CMS reads CMT o_a, but this checkpoint is not a CMT")
+    if model.config.view_dim != feature_dim:
+        raise CheckpointError(f"{cmt}: CMT reads {model.config.view_dim}-d views, the world has {feature_dim}")
+    return Path(cmt), model

@@ -1,0 +1,39 @@
+"""Configuration of a speaker-alone run (torch-free, so `crossmap train --help` stays fast)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+FEATURES = ("cmt_o_a", "raw_actions")
+"""cmt_o_a: the CMS reading a trained CMT's o_a; raw_actions: a speaker on raw action tokens."""
+
+
+@dataclass
+class SpeakerRunConfig:
+    """One speaker run (the CMT it reads is an argument of `SpeakerRun`, not part of the config)."""
+
+    features: str = "cmt_o_a"
+    size: str = "small"
+    batch_size: int = 32
+    lr: float = 5e-4
+    betas: tuple[float, float] = (0.9, 0.999)
+    grad_clip: float = 5.0
+    updates: int = 2000
+    eval_every: int = 250
+    eval_paths: int = 100
+    """Paths per val split in periodic evaluation (greedy decoding; fixed subset)."""
+    final_paths: int = 200
+    max_steps: int = 15
+    checkpoint_every: int = 100
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.features not in FEATURES:
+            raise ValueError(f"unknown speaker features {self.features!r}; choose from {FEATURES}")
+        if self.updates <= 0 or self.eval_every <= 0 or self.batch_size <= 0:
+            raise ValueError("need updates > 0, eval_every > 0 and batch_size > 0")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SpeakerRunConfig:
+        return cls(**{**data, "betas": tuple(data["betas"])})

@@ -1,0 +1,104 @@
+"""A speaker alone for a fixed CMT (`crossmap train --phase speaker`) on a tiny grid world."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+from train_worlds import FEATURE_DIM, make_grid_world
+
+from crossmap_ros.cli import main
+from crossmap_ros.model.checkpoint import CheckpointError, save_checkpoint, weights_digest
+from crossmap_ros.model.describe import PathDescriber
+from crossmap_ros.train.config import TrainConfig, build_model, model_config
+from crossmap_ros.train.speaker_run import SpeakerRun
+from crossmap_ros.train.speaker_run_config import SpeakerRunConfig
+from crossmap_ros.world.world import World
+
+torch.set_num_threads(1)
+TINY = {"size": "tiny", "batch_size": 6, "updates": 6, "eval_every": 3, "eval_paths": 4,
+        "final_paths": 4, "max_steps": 8, "checkpoint_every": 2}
+
+
+@pytest.fixture(scope="module")
+def world_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_grid_world(tmp_path_factory.mktemp("grid"))
+
+
+def _cmt(directory: Path, seed: int) -> Path:
+    torch.manual_seed(seed)
+    config = model_config("cmt", TrainConfig(model_size="tiny", max_steps=8), FEATURE_DIM)
+    return save_checkpoint(directory, build_model("cmt", config))
+
+
+@pytest.fixture(scope="module")
+def cmt_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _cmt(tmp_path_factory.mktemp("cmt") / "a", seed=0)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_cms_run_writes_best_speaker_tied_to_its_cmt(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    results = SpeakerRun(SpeakerRunConfig(**TINY), world_dir, out, cmt_dir, progress=False).run()
+    assert [r["update"] for r in _rows(out / "eval.csv")] == ["3", "6"]
+    assert [r["mode"] for r in _rows(out / "train.csv")] == ["causal", "bidirectional"] * 3
+    state = json.loads((out / "speaker" / "trainer_state.json").read_text())
+    assert state["features"] == "cmt_o_a" and state["cmt_sha256"] == weights_digest(cmt_dir)
+    assert results["updates"] == 6 and set(results["speaker"]) == {"val_seen", "val_unseen"}
+    path = json.loads((world_dir / "r2r" / "R2R_val_unseen.json").read_text())[0]
+    describer = PathDescriber.from_checkpoints(cmt_dir, out / "speaker")
+    assert describer.describe(World.load(world_dir), path["scan"], path["path"], beam_size=1).strip()
+
+    other = _cmt(tmp_path / "other", seed=1)
+    with pytest.raises(CheckpointError, match="o_a of another CMT"):
+        PathDescriber.from_checkpoints(other, out / "speaker")
+
+
+def test_resume_continues_exactly(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
+    config = SpeakerRunConfig(**TINY)
+    SpeakerRun(config, world_dir, tmp_path / "whole", cmt_dir, progress=False).run()
+    pieces = 0
+    while not (tmp_path / "split" / "results.json").is_file():  # max_minutes 0: one update per call
+        SpeakerRun(config, world_dir, tmp_path / "split", cmt_dir, progress=False, resume=True,
+                   max_minutes=0.0).run()
+        pieces += 1
+    assert pieces == config.updates
+    a = load_file(str(tmp_path / "whole" / "last" / "model.safetensors"))
+    b = load_file(str(tmp_path / "split" / "last" / "model.safetensors"))
+    for name in a:
+        torch.testing.assert_close(a[name], b[name], msg=name)
+    assert _rows(tmp_path / "whole" / "train.csv") == [
+        {**r, "train_seconds": w["train_seconds"]}
+        for r, w in zip(_rows(tmp_path / "split" / "train.csv"), _rows(tmp_path / "whole" / "train.csv"))]
+
+
+def test_bad_navigator_checkpoints_are_named(world_dir: Path, tmp_path: Path, cmt_dir: Path) -> None:
+    with pytest.raises(ValueError, match="--cmt CHECKPOINT is required"):
+        SpeakerRun(SpeakerRunConfig(**TINY), world_dir, tmp_path / "r", None, progress=False)
+    with pytest.raises(CheckpointError, match="not found"):
+        SpeakerRun(SpeakerRunConfig(**TINY), world_dir, tmp_path / "r", tmp_path / "absent", progress=False)
+    speaker_dir = tmp_path / "s"
+    SpeakerRun(SpeakerRunConfig(**{**TINY, "updates": 1, "eval_every": 1}), world_dir, speaker_dir,
+               cmt_dir, progress=False).run()
+    with pytest.raises(CheckpointError, match="not a CMT"):
+        SpeakerRun(SpeakerRunConfig(**TINY), world_dir, tmp_path / "r", speaker_dir / "speaker", progress=False)
+    with pytest.raises(ValueError, match="unknown speaker features"):
+        SpeakerRunConfig(features="pixels")
+
+
+def test_cli_trains_a_raw_action_speaker(world_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "raw"
+    assert main(["train", "--phase", "speaker", "--speaker-features", "raw_actions", "--speaker-size", "tiny",
+                 "--updates", "4", "--eval-every", "2", "--eval-paths", "4", "--batch-size", "6",
+                 "--world", str(world_dir), "--out", str(out), "--no-progress"]) == 0
+    assert [r["mode"] for r in _rows(out / "train.csv")] == ["causal"] * 4  # Speaker-Follower: no masking
+    state = json.loads((out / "speaker" / "trainer_state.json").read_text())
+    assert state["features"] == "raw_actions" and state["cmt_sha256"] is None
