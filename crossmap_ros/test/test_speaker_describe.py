@@ -63,3 +63,24 @@ def test_cli_describe(trained, capsys: pytest.CaptureFixture[str]) -> None:
     assert "step 0: g3_00 -> g3_22 is not an edge" in capsys.readouterr().err
     assert main([*base, "--path", "zz_00,g3_10"]) == 2
     assert "unknown node id 'zz_00'" in capsys.readouterr().err
+
+
+def test_cli_describe_all_writes_a_followable_r2r_split(trained, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """--all labels every path; the file is a split a navigator can be evaluated on."""
+    import shutil
+
+    world_dir, cmt = trained
+    copy = shutil.copytree(world_dir, tmp_path / "world")
+    out = copy / "r2r" / "R2R_val_unseen_speaker.json"
+    assert main(["describe", "--checkpoint", str(cmt), "--world", str(copy), "--split", "val_unseen",
+                 "--all", "--out", str(out), "--beam", "1"]) == 0
+    human, spoken = World.load(copy).split("val_unseen"), World.load(copy).split("val_unseen_speaker")
+    assert [(e.path_id, e.path) for e in spoken] == [(e.path_id, e.path) for e in human]
+    assert all(len(e.instructions) == 1 and e.instructions[0].strip() for e in spoken)
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(cmt), "--world", str(copy), "--split", "val_unseen_speaker",
+                 "--out", str(tmp_path / "trajectories.json")]) == 0
+    assert "SR" in json.loads(capsys.readouterr().out)
+    assert main(["describe", "--checkpoint", str(cmt), "--world", str(copy), "--all"]) == 2
+    assert "--all and --out go together" in capsys.readouterr().err

@@ -3,6 +3,9 @@
   crossmap describe --checkpoint C --world DIR --path v1,v2,... [--speaker S] [--beam N]
   crossmap describe --checkpoint C --world DIR --split val_unseen --path-id 17   (also prints
                                                                                   the human ones)
+  crossmap describe --checkpoint C --world DIR --split val_unseen --all --out FILE.json
+      every path of the split, written as an R2R file whose instructions are the speaker's: a
+      navigator evaluated on it (as split R2R_<name>.json of a world) tells how followable they are
 
 C is a CMT checkpoint folder (a DBT run's cmt/); the speaker defaults to C/speaker, which is where
 `crossmap train --phase dbt` puts the CMS it trained with that CMT. The scan is the one that holds
@@ -25,6 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     which = parser.add_mutually_exclusive_group(required=True)
     which.add_argument("--path", help="comma-separated node (viewpoint) ids, start first")
     which.add_argument("--path-id", help="path_id of an episode of --split (prints its human instructions too)")
+    which.add_argument("--all", action="store_true", help="every path of --split, into the R2R file --out")
+    parser.add_argument("--out", type=Path, help="with --all: the R2R JSON file to write")
     parser.add_argument("--split", default="val_unseen", help="split of --path-id (default val_unseen)")
     parser.add_argument("--scan", help="scan of --path (default: the scan that holds its first node)")
     parser.add_argument("--heading", type=float, help="robot heading at the first node, radians (default: first edge)")
@@ -48,7 +53,12 @@ def run(args: argparse.Namespace) -> int:
 
     if args.beam < 1:
         raise ValueError("--beam must be >= 1")
+    if args.all != (args.out is not None):
+        raise ValueError("--all and --out go together")
     world = World.load(args.world)
+    if args.all:
+        return _describe_split(PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device),
+                               world, args.split, args.beam, args.out)
     human: list[str] = []
     heading = args.heading
     if args.path_id is not None:
@@ -66,4 +76,19 @@ def run(args: argparse.Namespace) -> int:
     describer = PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device)
     text = describer.describe(world, scan, path, beam_size=args.beam, heading=heading)
     print(json.dumps({"scan": scan, "path": path, "instruction": text, "human": human}, indent=1))
+    return 0
+
+
+def _describe_split(describer, world, split: str, beam: int, out: Path) -> int:
+    """One speaker instruction per path of `split` (same path ids, headings and distances)."""
+    from tqdm import tqdm
+
+    from crossmap_ros.world.r2r import Episode, save_r2r
+
+    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
+                       [describer.describe(world, ep.scan, ep.path, beam_size=beam, heading=ep.heading)])
+               for ep in tqdm(world.split(split), desc=f"describe {split}", mininterval=5.0)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_r2r(out, labeled)
+    print(json.dumps({"split": split, "paths": len(labeled), "out": str(out)}))
     return 0
