@@ -37,6 +37,19 @@ def test_describer_writes_an_instruction_for_a_valid_path(trained) -> None:
     assert describer.describe(world, "g2", ["g2_00"]).strip()  # a one-node path (just STOP)
 
 
+def test_batched_description_equals_one_path_at_a_time(trained) -> None:
+    """Padding shorter paths to the longest must not change what the speaker says about them."""
+    from crossmap_ros.model.describe import path_action_tokens
+
+    world_dir, cmt = trained
+    world = World.load(world_dir)
+    describer = PathDescriber.from_checkpoints(cmt)
+    paths = [["g2_00"], ["g2_00", "g2_01", "g2_11", "g2_12"], ["g2_00", "g2_10"]]
+    tokens = [path_action_tokens(world.graphs["g2"], world.features, p) for p in paths]
+    for beam in (1, 2):
+        assert describer.describe_token_batch(tokens, beam) == [describer.describe_tokens(t, beam) for t in tokens]
+
+
 def test_describer_rejects_unknown_nodes_and_non_edges(trained) -> None:
     world_dir, cmt = trained
     world = World.load(world_dir)

@@ -79,15 +79,21 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _describe_split(describer, world, split: str, beam: int, out: Path) -> int:
+def _describe_split(describer, world, split: str, beam: int, out: Path, batch: int = 32) -> int:
     """One speaker instruction per path of `split` (same path ids, headings and distances)."""
     from tqdm import tqdm
 
+    from crossmap_ros.model.describe import path_action_tokens
     from crossmap_ros.world.r2r import Episode, save_r2r
 
-    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
-                       [describer.describe(world, ep.scan, ep.path, beam_size=beam, heading=ep.heading)])
-               for ep in tqdm(world.split(split), desc=f"describe {split}", mininterval=5.0)]
+    episodes = world.split(split)
+    texts: list[str] = []
+    for start in tqdm(range(0, len(episodes), batch), desc=f"describe {split}", unit="batch", mininterval=5.0):
+        chunk = episodes[start:start + batch]
+        tokens = [path_action_tokens(world.graphs[ep.scan], world.features, ep.path, ep.heading) for ep in chunk]
+        texts += describer.describe_token_batch(tokens, beam)
+    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
+               for ep, text in zip(episodes, texts)]
     out.parent.mkdir(parents=True, exist_ok=True)
     save_r2r(out, labeled)
     print(json.dumps({"split": split, "paths": len(labeled), "out": str(out)}))

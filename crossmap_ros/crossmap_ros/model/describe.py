@@ -100,13 +100,22 @@ class PathDescriber:
 
     def describe_tokens(self, tokens: np.ndarray, beam_size: int = 3) -> str:
         """Instruction for one path given as action tokens (T, F+5)."""
+        return self.describe_token_batch([tokens], beam_size)[0]
+
+    def describe_token_batch(self, paths: Sequence[np.ndarray], beam_size: int = 3) -> list[str]:
+        """Instructions for several paths (action tokens, padded together): one decode for all."""
         limit = self.speaker.config.max_actions
-        if len(tokens) > limit:
-            raise ValueError(f"path of {len(tokens)} nodes exceeds the speaker's {limit}")
-        x = torch.from_numpy(tokens).to(self.device)[None]
-        mask = torch.ones(1, len(tokens), dtype=torch.bool, device=self.device)
+        for tokens in paths:
+            if len(tokens) > limit:
+                raise ValueError(f"path of {len(tokens)} nodes exceeds the speaker's {limit}")
+        longest = max(len(tokens) for tokens in paths)
+        x = torch.zeros(len(paths), longest, paths[0].shape[1], device=self.device)
+        mask = torch.zeros(len(paths), longest, dtype=torch.bool, device=self.device)
+        for i, tokens in enumerate(paths):
+            x[i, :len(tokens)] = torch.from_numpy(tokens)
+            mask[i, :len(tokens)] = True
         feats = action_features(self.cmt, x, mask) if self.cmt is not None else x
-        return self.speaker.generate(feats, mask, self.tokenizer, beam_size)[0]
+        return self.speaker.generate(feats, mask, self.tokenizer, beam_size)
 
     def describe_on(self, graph: Any, features: Any, path: Sequence[str], beam_size: int = 3,
                     heading: float | None = None) -> str:
