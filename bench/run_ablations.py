@@ -140,10 +140,10 @@ def _text_table(runs: dict[str, list[dict]]) -> list[str]:
 
 
 def _command_of(run_dir: Path) -> str:
-    """The command that trained a run (its command.txt, written by scripts/train_in_background.sh)."""
+    """The commands that trained a run (its command.txt, written by scripts/train_in_background.sh)."""
     path = run_dir / "command.txt"
-    lines = path.read_text().split("\n") if path.is_file() else []
-    return next((line for line in reversed(lines) if line.strip()), f"# {run_dir}: no command.txt")
+    lines = [line for line in path.read_text().split("\n") if line.strip()] if path.is_file() else []
+    return "\n".join(lines) or f"# {run_dir}: no command.txt"
 
 
 def _speaker_alone_table(run_dirs: list[Path]) -> list[str]:

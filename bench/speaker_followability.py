@@ -6,7 +6,8 @@
 
 Each --speaker NAME=CMT:SPEAKER labels every path of --split with `crossmap describe --all`; the
 navigator is then scored (`crossmap eval --checkpoint`) on the human split and on each labeled
-copy, in a linked world under --work (symlinks to the world's files: nothing is copied). Text
+copy, in a linked world under --work (symlinks to the world's files: nothing is copied; the
+navigator's result on the human split is reused from --work when it is there). Text
 metrics say how close the words are to a human's; this says whether they still lead to the goal
 (Speaker-Follower's view of a speaker). Prints a markdown table; the JSON files stay in --work.
 """
@@ -44,10 +45,13 @@ def linked_world(world: Path, work: Path) -> Path:
     return linked
 
 
-def score(navigator: Path, world: Path, split: str, work: Path) -> dict[str, float]:
+def score(navigator: Path, world: Path, split: str, work: Path, reuse: bool = False) -> dict[str, float]:
+    """The navigator's aggregate metrics on `split`; `reuse`: an earlier result in --work for it."""
     out = work / f"trajectories_{split}.json"
-    crossmap("eval", "--checkpoint", str(navigator), "--world", str(world), "--split", split, "--out", str(out))
-    return json.loads(out.with_suffix(".metrics.json").read_text())["aggregate"]
+    metrics = out.with_suffix(".metrics.json")
+    if not (reuse and metrics.is_file() and json.loads(metrics.read_text()).get("agent") == str(navigator)):
+        crossmap("eval", "--checkpoint", str(navigator), "--world", str(world), "--split", split, "--out", str(out))
+    return json.loads(metrics.read_text())["aggregate"]
 
 
 def main() -> int:
@@ -60,7 +64,7 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=REPO / "artifacts" / "followability")
     args = parser.parse_args()
     world = linked_world(args.world, args.work)
-    rows = {"human": score(args.navigator, world, args.split, args.work)}
+    rows = {"human": score(args.navigator, world, args.split, args.work, reuse=True)}
     for spec in args.speaker:
         name, _, checkpoints = spec.partition("=")
         cmt, _, speaker = checkpoints.partition(":")

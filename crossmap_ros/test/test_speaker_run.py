@@ -102,3 +102,12 @@ def test_cli_trains_a_raw_action_speaker(world_dir: Path, tmp_path: Path) -> Non
     assert [r["mode"] for r in _rows(out / "train.csv")] == ["causal"] * 4  # Speaker-Follower: no masking
     state = json.loads((out / "speaker" / "trainer_state.json").read_text())
     assert state["features"] == "raw_actions" and state["cmt_sha256"] is None
+
+
+def test_resume_with_fewer_updates_ends_a_time_boxed_run(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "boxed"
+    run = SpeakerRun(SpeakerRunConfig(**TINY), world_dir, out, cmt_dir, progress=False, max_minutes=0.0)
+    assert run.run() == {} and run.update == 1  # out of time: resumable, no results yet
+    assert main(["train", "--phase", "speaker", "--world", str(world_dir), "--out", str(out), "--resume",
+                 "--updates", "1", "--no-progress"]) == 0
+    assert json.loads((out / "results.json").read_text())["updates"] == 1

@@ -39,6 +39,8 @@ def run_speaker(args: argparse.Namespace) -> int:
     if args.resume and run_json.is_file():
         saved = json.loads(run_json.read_text())
         config = SpeakerRunConfig.from_dict(saved["speaker_config"])
+        if args.updates is not None:  # extend a finished run, or end a time-boxed one where it is
+            config = dataclasses.replace(config, updates=args.updates)
         cmt = Path(saved["cmt"]) if saved.get("cmt") else None
     else:
         overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,

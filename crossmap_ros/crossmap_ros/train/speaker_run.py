@@ -156,6 +156,9 @@ class SpeakerRun:
 
     def _finish(self) -> dict[str, Any]:
         """Scores of the best speaker on the final (larger) fixed subsets."""
+        evaluated = self.eval_log.rows()
+        if not evaluated or int(evaluated[-1]["update"]) < self.update:  # ended between evaluations
+            self._evaluate()
         self.speaker.load_state_dict(load_model(self.out / "speaker", self.device).state_dict())
         results = {"features": self.config.features, "updates": self.update,
                    "best_update": json.loads((self.out / "speaker" / "trainer_state.json").read_text())["update"],
