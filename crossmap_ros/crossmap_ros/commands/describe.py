@@ -56,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
     if args.all != (args.out is not None):
         raise ValueError("--all and --out go together")
     world = World.load(args.world)
+    describer = PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device)
     if args.all:
-        return _describe_split(PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device),
-                               world, args.split, args.beam, args.out)
+        return _describe_split(describer, world, args.split, args.beam, args.out)
     human: list[str] = []
     heading = args.heading
     if args.path_id is not None:
@@ -73,7 +73,6 @@ def run(args: argparse.Namespace) -> int:
         if not path:
             raise ValueError("--path names no nodes")
         scan = args.scan or _scan_of(world, path[0])
-    describer = PathDescriber.from_checkpoints(args.checkpoint, args.speaker, args.device)
     text = describer.describe(world, scan, path, beam_size=args.beam, heading=heading)
     print(json.dumps({"scan": scan, "path": path, "instruction": text, "human": human}, indent=1))
     return 0

@@ -49,8 +49,7 @@ from crossmap_ros.train.dbt_data import (
 )
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories, score
-from crossmap_ros.train.losses import action_loss, finetune_loss, pretrain_loss
-from crossmap_ros.train.rollout import rollout
+from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
 from crossmap_ros.train.speaker_training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config,
@@ -224,19 +223,15 @@ class DBTRun:
         n_gt = c.batch_size - n_syn
         rows = epoch_batches(len(train), n_gt, s.update, c.seed)
         self.cmt.train()
-        trajectories, rec = rollout(self.cmt, self.env, train, rows, self.device, sample=True,
-                                    generator=self.generator, record=True, teacher_mix=c.finetune_teacher_mix)
-        loss = action_loss(self.cmt, rec, train, rows, self.device)
-        if c.finetune_teacher_weight > 0:
-            loss = loss + c.finetune_teacher_weight * pretrain_loss(
-                self.cmt, self.env, train, rows, self.device, c.mask_prob, self._mask_weight, self.generator)
+        recipe = {"teacher_weight": c.finetune_teacher_weight, "mask_prob": c.mask_prob,
+                  "mask_weight": self._mask_weight, "teacher_mix": c.finetune_teacher_mix}
+        loss, trajectories, rec = finetune_rollout_loss(self.cmt, self.env, train, rows, self.device,
+                                                        self.generator, **recipe)
         loss = loss * (n_gt / c.batch_size)
         if syn is not None:
             syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
-            loss = loss + finetune_loss(
-                self.cmt, self.env, syn, syn_rows, self.device, self.generator,
-                teacher_weight=c.finetune_teacher_weight, mask_prob=c.mask_prob,
-                mask_weight=self._mask_weight, teacher_mix=c.finetune_teacher_mix) * (n_syn / c.batch_size)
+            loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device, self.generator,
+                                        **recipe) * (n_syn / c.batch_size)
         row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
                                "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]

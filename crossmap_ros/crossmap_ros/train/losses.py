@@ -63,11 +63,20 @@ def finetune_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
     first unlearns stopping (measured on the embedded world), so the mixture keeps that signal.
     `teacher_mix` > 0 executes the teacher's action at that rate in the rollout (see `rollout`).
     """
-    _, rec = rollout(model, env, data, rows, device, sample=True, generator=generator, record=True,
-                     teacher_mix=teacher_mix)
+    return finetune_rollout_loss(model, env, data, rows, device, generator, teacher_weight, mask_prob,
+                                 mask_weight, teacher_mix)[0]
+
+
+def finetune_rollout_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
+                          device: torch.device, generator: torch.Generator, teacher_weight: float = 0.0,
+                          mask_prob: float = 0.15, mask_weight: float = 1.0,
+                          teacher_mix: float = 0.0) -> tuple[torch.Tensor, list[dict], StepRecord]:
+    """`finetune_loss`, with the rollout's trajectories and record (DBT trains its speaker on them)."""
+    trajectories, rec = rollout(model, env, data, rows, device, sample=True, generator=generator,
+                                record=True, teacher_mix=teacher_mix)
     assert rec is not None
     loss = action_loss(model, rec, data, rows, device)
     if teacher_weight > 0:
         loss = loss + teacher_weight * pretrain_loss(model, env, data, rows, device, mask_prob,
                                                      mask_weight, generator)
-    return loss
+    return loss, trajectories, rec

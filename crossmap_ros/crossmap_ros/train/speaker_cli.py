@@ -16,9 +16,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from crossmap_ros.train.speaker_run_config import FEATURES, SpeakerRunConfig
-
-SIZES = ("tiny", "small", "paper")
+from crossmap_ros.train.speaker_run_config import FEATURES, SPEAKER_SIZES, SpeakerRunConfig
 
 
 def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +24,7 @@ def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--cmt", type=Path, help="trained CMT checkpoint whose o_a the CMS reads")
     group.add_argument("--speaker-features", default="cmt_o_a", choices=FEATURES,
                        help="cmt_o_a: the CMS (alternating masks); raw_actions: Speaker-Follower style")
-    group.add_argument("--speaker-size", default="small", choices=SIZES)
+    group.add_argument("--speaker-size", default="small", choices=SPEAKER_SIZES)
     group.add_argument("--eval-paths", type=int, help="paths per val split in periodic evaluation")
 
 

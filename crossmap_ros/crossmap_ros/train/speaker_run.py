@@ -28,12 +28,12 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import (
-    CheckpointError, load_model, load_optimizer_state, save_checkpoint, weights_digest,
+    CheckpointError, load_model, load_optimizer_state, load_trainer_state, save_checkpoint, weights_digest,
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.train.checkpointing import _replace_dir, rng_state, set_rng_state
+from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
 from crossmap_ros.train.curves import CsvLog
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
 from crossmap_ros.train.env import WorldTables
@@ -148,11 +148,9 @@ class SpeakerRun:
         self.eval_log.append(row)
 
     def _save_speaker(self, directory: Path) -> None:
-        tmp = directory.with_name(directory.name + ".tmp")
-        save_checkpoint(tmp, self.speaker, trainer_state={
+        save_policy(directory, self.speaker, {
             "features": self.config.features, "update": self.update,
             "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()), "cmt_sha256": self.cmt_digest})
-        _replace_dir(tmp, directory)
 
     def _finish(self) -> dict[str, Any]:
         """Scores of the best speaker on the final (larger) fixed subsets."""
@@ -161,7 +159,7 @@ class SpeakerRun:
             self._evaluate()
         self.speaker.load_state_dict(load_model(self.out / "speaker", self.device).state_dict())
         results = {"features": self.config.features, "updates": self.update,
-                   "best_update": json.loads((self.out / "speaker" / "trainer_state.json").read_text())["update"],
+                   "best_update": load_trainer_state(self.out / "speaker")["update"],
                    "train_seconds": round(self.train_seconds, 1), "speaker": self._scores(self.config.final_paths)}
         (self.out / "results.json").write_text(json.dumps(results, indent=1))
         return results

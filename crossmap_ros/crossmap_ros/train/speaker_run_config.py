@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+SPEAKER_SIZES = ("tiny", "small", "paper")
 FEATURES = ("cmt_o_a", "raw_actions")
 """cmt_o_a: the CMS reading a trained CMT's o_a; raw_actions: a speaker on raw action tokens."""
 

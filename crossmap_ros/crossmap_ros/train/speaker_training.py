@@ -27,8 +27,8 @@ from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.data import InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import WorldTables
+from crossmap_ros.train.speaker_run_config import SPEAKER_SIZES
 
-SPEAKER_SIZES = ("tiny", "small", "paper")
 
 
 class PathFeatures(Protocol):
