@@ -10,16 +10,20 @@ from __future__ import annotations
 
 import hashlib
 import json
+import stat
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from torch import nn
 
 from .. import __version__
+from ..outputs import atomic_file, write_text_atomic
 from .cmt import CrossMapTransformer
+from .compact import restore_weights
 from .config import CMTConfig, Seq2SeqConfig, SpeakerConfig
 from .language import TOKENIZER_NAME
 from .seq2seq import Seq2SeqAgent
@@ -59,7 +63,11 @@ def save_checkpoint(
     optimizer: torch.optim.Optimizer | None = None,
     trainer_state: dict[str, Any] | None = None,
 ) -> Path:
-    """Write model (+ optional optimizer and trainer state) into `directory` (created)."""
+    """Write model (+ optional optimizer and trainer state) into `directory` (created).
+
+    Each file is written under a temporary name and renamed, so none is ever torn; callers that
+    need the folder as a whole swapped in write to a temporary folder (train/checkpointing.py).
+    """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     config = model.config  # type: ignore[attr-defined]
@@ -72,32 +80,78 @@ def save_checkpoint(
         "versions": _versions(),
     }
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    save_file(state, str(directory / "model.safetensors"))
-    (directory / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+    _save_tensors(state, directory / "model.safetensors")
+    write_text_atomic(directory / "config.json", json.dumps(meta, indent=2) + "\n")
     if optimizer is not None:
         tensors, rest = _flatten_optimizer(optimizer.state_dict())
-        save_file(tensors, str(directory / "optimizer.safetensors"))
-        (directory / "optimizer.json").write_text(json.dumps(rest, indent=2) + "\n")
+        _save_tensors(tensors, directory / "optimizer.safetensors")
+        write_text_atomic(directory / "optimizer.json", json.dumps(rest, indent=2) + "\n")
     if trainer_state is not None:
-        (directory / "trainer_state.json").write_text(json.dumps(trainer_state, indent=2) + "\n")
+        write_text_atomic(directory / "trainer_state.json", json.dumps(trainer_state, indent=2) + "\n")
     return directory
 
 
+def _save_tensors(tensors: dict[str, torch.Tensor], path: Path) -> None:
+    with atomic_file(path) as tmp:
+        save_file(tensors, str(tmp))
+
+
 def _require(path: Path) -> Path:
-    if not path.parent.is_dir():
-        raise CheckpointError(f"checkpoint directory not found: {path.parent}")
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint file missing: {path}")
+    """`path` as a readable regular file, else a CheckpointError saying which and why.
+
+    Opened here because safetensors reports every failure to open (permission denied
+    included) as "No such file or directory".
+    """
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        if not path.parent.is_dir():
+            raise CheckpointError(f"checkpoint directory not found: {path.parent}") from None
+        raise CheckpointError(f"checkpoint file missing: {path}") from None
+    except OSError as err:
+        raise _unreadable(path, err) from None
+    if not stat.S_ISREG(mode):
+        raise CheckpointError(f"{path}: not a regular file (a folder or device where the checkpoint file should be)")
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as err:
+        raise _unreadable(path, err) from None
     return path
+
+
+def _unreadable(path: Path, err: OSError) -> CheckpointError:
+    if isinstance(err, PermissionError):
+        return CheckpointError(f"{path}: unreadable (permission denied)")
+    return CheckpointError(f"{path}: unreadable ({err.strerror or err})")
+
+
+def read_json(path: Path) -> Any:
+    """A checkpoint JSON file, with truncation, bad encoding and I/O errors naming the file."""
+    try:
+        return json.loads(_require(path).read_bytes())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise CheckpointError(f"{path}: not valid JSON (truncated or corrupt?): {err}") from None
+    except OSError as err:
+        raise _unreadable(path, err) from None
+
+
+def _load_tensors(path: Path, device: str = "cpu") -> dict[str, torch.Tensor]:
+    """A safetensors file, with a torn or corrupt file reported by name instead of a bare SafetensorError."""
+    try:
+        return load_file(str(_require(path)), device=device)
+    except SafetensorError as err:
+        raise CheckpointError(f"{path}: not a valid safetensors file (truncated or corrupt?): {err}") from None
+    except OSError as err:
+        raise _unreadable(path, err) from None
 
 
 def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
     """(model kind, config object, the whole config.json) without touching the weights."""
-    path = _require(Path(directory) / "config.json")
-    try:
-        meta = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise CheckpointError(f"{path}: not valid JSON ({err})") from err
+    path = Path(directory) / "config.json"
+    meta = read_json(path)
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: expected a JSON object, got {type(meta).__name__}")
     kind = meta.get("model_kind")
     if kind not in MODEL_KINDS:
         raise CheckpointError(f"{path}: unknown model kind {kind!r}; known: {list(MODEL_KINDS)}")
@@ -111,9 +165,10 @@ def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
 def load_model(directory: str | Path, device: str | torch.device = "cpu") -> nn.Module:
     """Build the model from config.json and load model.safetensors; returned in eval mode."""
     directory = Path(directory)
-    kind, config, _ = read_config(directory)
+    kind, config, meta = read_config(directory)
     model = MODEL_KINDS[kind][0](config, pretrained_words=False)
-    weights = load_file(str(_require(directory / "model.safetensors")))
+    weights = _load_tensors(directory / "model.safetensors")
+    weights = restore_weights(meta, weights, str(directory))  # compact (shipped) checkpoints
     _check_weights(model, weights, directory)
     model.load_state_dict(weights, strict=True)
     return model.to(device).eval()
@@ -158,8 +213,8 @@ def load_optimizer_state(
 ) -> None:
     """Restore an optimizer saved by `save_checkpoint` (same parameters, same order)."""
     directory = Path(directory)
-    rest = json.loads(_require(directory / "optimizer.json").read_text())
-    tensors = load_file(str(_require(directory / "optimizer.safetensors")), device=str(device))
+    rest = read_json(directory / "optimizer.json")
+    tensors = _load_tensors(directory / "optimizer.safetensors", str(device))
     state = {
         int(pid): {
             name: tensors[v["tensor"]] if isinstance(v, dict) and "tensor" in v else v
@@ -181,13 +236,17 @@ def load_trainer_state(directory: str | Path) -> dict[str, Any] | None:
     """trainer_state.json, or None when the checkpoint has none."""
     path = Path(directory) / "trainer_state.json"
     _require(Path(directory) / "config.json")
-    return json.loads(path.read_text()) if path.is_file() else None
+    return read_json(path) if path.exists() else None
 
 
 def weights_digest(directory: str | Path) -> str:
     """sha256 of model.safetensors: ties a speaker to the exact CMT whose o_a it learned to read."""
+    path = _require(Path(directory) / "model.safetensors")
     digest = hashlib.sha256()
-    with _require(Path(directory) / "model.safetensors").open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            digest.update(chunk)
+    try:
+        with path.open("rb") as f:
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                digest.update(chunk)
+    except OSError as err:
+        raise _unreadable(path, err) from None
     return digest.hexdigest()

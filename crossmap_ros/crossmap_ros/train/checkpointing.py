@@ -20,8 +20,10 @@ from crossmap_ros.model.checkpoint import (
     load_model,
     load_optimizer_state,
     load_trainer_state,
+    read_json,
     save_checkpoint,
 )
+from crossmap_ros.outputs import replace_dir
 
 
 def rng_state(generator: torch.Generator) -> dict[str, list[int]]:
@@ -39,16 +41,6 @@ def set_rng_state(state: dict[str, list[int]], generator: torch.Generator) -> No
         torch.cuda.set_rng_state(torch.tensor(state["cuda"], dtype=torch.uint8))
 
 
-def _replace_dir(tmp: Path, final: Path) -> None:
-    """Swap a fully written folder into place, so an interrupted save never tears a checkpoint."""
-    old = final.with_name(final.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if final.exists():
-        final.rename(old)
-    tmp.rename(final)
-    shutil.rmtree(old, ignore_errors=True)
-
-
 def save_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimizer,
                counters: dict[str, Any], generator: torch.Generator, rank: int) -> None:
     """Rank r > 0 writes its RNG file first (rank 0 renames the folder after a barrier)."""
@@ -58,7 +50,7 @@ def save_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
         save_checkpoint(tmp, model, optimizer, {"counters": counters, "rng": rng_state(generator)})
         for extra in directory.glob("rng_rank*.json"):
             shutil.copy(extra, tmp / extra.name)
-        _replace_dir(tmp, directory)
+        replace_dir(tmp, directory)
     else:
         directory.mkdir(parents=True, exist_ok=True)
         (directory / f"rng_rank{rank}.json").write_text(json.dumps(rng_state(generator)))
@@ -80,7 +72,7 @@ def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
         path = directory / f"rng_rank{rank}.json"
         if not path.is_file():
             raise FileNotFoundError(f"{path}: resume with as many processes as the run was started with")
-        rng = json.loads(path.read_text())
+        rng = read_json(path)
     set_rng_state(rng, generator)
     return state["counters"]
 
@@ -90,7 +82,7 @@ def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any]) -
     tmp = directory.with_name(directory.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     save_checkpoint(tmp, model, trainer_state=train_info)
-    _replace_dir(tmp, directory)
+    replace_dir(tmp, directory)
 
 
 def load_policy(directory: Path, device: torch.device) -> tuple[nn.Module, dict[str, Any]]:

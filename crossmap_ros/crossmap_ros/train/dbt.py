@@ -38,7 +38,8 @@ from tqdm import tqdm
 from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint, weights_digest
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
+from crossmap_ros.outputs import replace_dir
+from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import CsvLog
 from crossmap_ros.train.dbt_config import DBTConfig
@@ -367,7 +368,7 @@ class DBTRun:
             save_checkpoint(tmp / "speaker", self.speaker, self.speaker_opt)
         state = {"state": dataclasses.asdict(self.state), "rng": rng_state(self.generator)}
         (tmp / "dbt_state.json").write_text(json.dumps(state))
-        _replace_dir(tmp, self.out / "last")
+        replace_dir(tmp, self.out / "last")
 
     def _load(self) -> None:
         last = self.out / "last"

@@ -33,7 +33,8 @@ from crossmap_ros.model.checkpoint import (
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.train.checkpointing import _replace_dir, rng_state, save_policy, set_rng_state
+from crossmap_ros.outputs import replace_dir
+from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.curves import CsvLog
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
 from crossmap_ros.train.env import WorldTables
@@ -170,7 +171,7 @@ class SpeakerRun:
         state = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best,
                  "rng": rng_state(self.generator)}
         (tmp / "speaker_state.json").write_text(json.dumps(state))
-        _replace_dir(tmp, self.out / "last")
+        replace_dir(tmp, self.out / "last")
 
     def _load(self) -> None:
         last = self.out / "last"
