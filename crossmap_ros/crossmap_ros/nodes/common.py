@@ -11,7 +11,10 @@ QoS choices (one place, so publishers and subscribers cannot disagree):
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
@@ -20,6 +23,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -57,37 +61,89 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
 
     Returns 0 on a normal shutdown (SIGINT/SIGTERM/ExternalShutdown), 1 when a node failed to start.
     Several threads are needed: the navigator waits on service answers inside its own thread.
+    SIGINT and SIGTERM are handled here, not by rclpy: rclpy's handler invalidates the context at
+    once, so a node could no longer answer its clients; here the nodes wind down first (see
+    `_wind_down`) and the context ends last.
     """
-    rclpy.init(args=args)
+    stop = _StopSignal()
     nodes: list[Node] = []
-    executor = MultiThreadedExecutor(num_threads=4)
+    executor: MultiThreadedExecutor | None = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        executor = MultiThreadedExecutor(num_threads=4)
         for factory in factories:
             nodes.append(factory())
             executor.add_node(nodes[-1])
-        executor.spin()
+        stop.starting = False
+        while not stop.requested.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=_SIGNAL_POLL_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as error:
         print(f"[FATAL] {error}", file=sys.stderr)
         return 1
     except Exception:
-        # A SIGTERM that shuts the context down while a node is being built or the executor
-        # builds its wait set surfaces as RCLError ("context is invalid"), not as
-        # ExternalShutdownException: still a requested shutdown. Anything else is a crash.
+        # An external rclpy.shutdown() while the executor builds its wait set surfaces as
+        # RCLError ("context is invalid"): still a requested shutdown. Anything else is a crash.
         if rclpy.ok():
             raise
     finally:
-        # Nodes release their blocked callbacks first: the executor's shutdown waits for them.
-        for node in nodes:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-        executor.shutdown(timeout_sec=2.0)
+        stop.starting = False
+        if executor is not None:
+            _wind_down(executor, nodes)
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.restore()
     return 0
+
+
+_SIGNAL_POLL_S = 0.1  # the main thread looks at the stop flag this often (Python runs handlers there)
+_WIND_DOWN_S = 1.5  # nodes get this long to end their work and answer; the process exits within 2 s
+_ANSWER_GRACE_S = 0.2  # after the last close(): time for results to reach their clients
+
+
+class _StopSignal:
+    """SIGINT/SIGTERM: abort node construction at once, or ask the spin loop to stop."""
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.starting = True
+        self._previous = {sig: signal.signal(sig, self._handle) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handle(self, _signum: int, _frame: object) -> None:
+        self.requested.set()
+        if self.starting:
+            raise KeyboardInterrupt  # a model may take seconds to load: do not wait for it
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _wind_down(executor: MultiThreadedExecutor, nodes: Sequence[Node]) -> None:
+    """Close the nodes (each `close()` ends its blocked work) while the executor still answers.
+
+    A goal ended by the shutdown sends its result from an executor thread, and a client's result
+    request may still be waiting to be taken: so spin until every close() has returned, then
+    briefly for the answers, all within _WIND_DOWN_S.
+    """
+    closers = [threading.Thread(target=node.close, name=f"close-{node.get_name()}", daemon=True)
+               for node in nodes if callable(getattr(node, "close", None))]
+    for closer in closers:
+        closer.start()
+    deadline = time.monotonic() + _WIND_DOWN_S
+    _spin_while(executor, lambda: any(closer.is_alive() for closer in closers), deadline)
+    _spin_while(executor, lambda: True, min(deadline, time.monotonic() + _ANSWER_GRACE_S))
+    executor.shutdown(timeout_sec=0.0)
+
+
+def _spin_while(executor: MultiThreadedExecutor, busy: Callable[[], bool], until: float) -> None:
+    while busy() and rclpy.ok() and time.monotonic() < until:
+        try:
+            executor.spin_once(timeout_sec=0.02)
+        except Exception:  # the context went away under us: nothing left to answer
+            return
 
 
 class StartupError(RuntimeError):

@@ -47,6 +47,7 @@ from crossmap_ros.nodes.common import (
 Result = FollowInstruction.Result
 NUM_VIEWS = 36
 _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
+_CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
 
 
 class _RunEnded(Exception):
@@ -208,9 +209,7 @@ class Navigator(Node):
         run = _Run(bytes(goal_handle.goal_id.uuid).hex()[:8], request.instruction.strip(),
                    int(request.max_steps) or self._max_steps, goal_handle)
         self._submit(run)
-        while not run.done.wait(_POLL_S):
-            if self._closing:  # the worker may be gone: never block shutdown on this thread
-                self._finish(run, Result.REASON_ERROR, "navigator shutting down")
+        run.done.wait()  # set by _finish, which close() guarantees for every run
         result = run.result
         if result.reason == Result.REASON_STOPPED:
             goal_handle.succeed()
@@ -329,9 +328,12 @@ class Navigator(Node):
         done = threading.Event()
         future = self._edges.call_async(GetAdjacentEdges.Request(node_id=node_id))
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(self._service_timeout):
-            self._edges.remove_pending_request(future)
-            raise _RunEnded(Result.REASON_ERROR, f"map server did not answer {name} within {self._service_timeout:.1f} s")
+        deadline = time.monotonic() + self._service_timeout
+        while not done.wait(_POLL_S):
+            if self._closing or time.monotonic() > deadline:
+                self._edges.remove_pending_request(future)
+                raise _RunEnded(Result.REASON_ERROR, "navigator shutting down" if self._closing else
+                                f"map server did not answer {name} within {self._service_timeout:.1f} s")
         response = future.result()
         if not response.success:
             raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
@@ -352,7 +354,11 @@ class Navigator(Node):
                 probability=float(probability), stop_probability=float(stop)))
 
     def _finish(self, run: _Run, reason: int, message: str) -> None:
-        """Record the result, publish the path latched, log, and release a waiting goal (once)."""
+        """Record the result, publish the path latched, log, and release a waiting goal (once).
+
+        The goal is released whatever happens to the publishing: a goal thread left waiting
+        would keep the process from exiting.
+        """
         with self._lock:
             if run.finished:
                 return
@@ -360,6 +366,13 @@ class Navigator(Node):
         result = Result(success=reason == Result.REASON_STOPPED, reason=reason, message=message,
                         path=list(run.path), path_length=run.length)
         run.result = result
+        try:
+            self._announce(run, reason, message, result)
+        finally:
+            run.done.set()
+
+    def _announce(self, run: _Run, reason: int, message: str, result: Any) -> None:
+        """Path (latched), log line and diagnostics of a run that just ended."""
         if run.path:
             msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
                                 start_heading=run.start_heading, reason=reason, success=result.success)
@@ -372,7 +385,6 @@ class Navigator(Node):
         else:
             self.get_logger().info(summary)
         self._last_outcome = f"{run.goal_id}: {_REASONS[reason]}: {message}"
-        run.done.set()
         self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
@@ -402,14 +414,22 @@ class Navigator(Node):
         self._diag_pub.publish(array_msg)
 
     def close(self) -> None:
-        """Stop the worker (a run in progress ends with an error at its next check) and queued runs."""
+        """End every run with reason ERROR "navigator shutting down", within about a second.
+
+        The worker ends a run in progress at its next check (every _POLL_S, even while driving);
+        one stuck in a policy step is ended here instead, so that its goal still gets a result.
+        """
         with self._lock:
             self._closing = True
             pending, self._pending = self._pending, None
             self._lock.notify_all()
-        self._worker.join(timeout=2.0 + _POLL_S)
         if pending is not None:
             self._finish(pending, Result.REASON_ERROR, "navigator shutting down")
+        self._worker.join(timeout=_CLOSE_S)
+        with self._lock:
+            active = self._active
+        if active is not None:
+            self._finish(active, Result.REASON_ERROR, "navigator shutting down")
 
 
 _REASONS = {Result.REASON_STOPPED: "stopped", Result.REASON_STEP_LIMIT: "step limit",
