@@ -102,7 +102,7 @@ def replace_dir(tmp: Path, final: Path) -> None:
 @contextlib.contextmanager
 def atomic_dir(final: str | Path) -> Iterator[Path]:
     """Yield an empty temporary folder beside `final`; it replaces `final` only if the block succeeds."""
-    final = Path(final)
+    final = Path(final).resolve()
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)

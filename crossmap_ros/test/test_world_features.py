@@ -98,6 +98,6 @@ def test_duplicate_and_unknown_suffix(tmp_path: Path) -> None:
     with pytest.raises(FeatureFormatError, match="duplicate features for scan s viewpoint v"):
         FeatureStore.from_items([("s", "v", arr), ("s", "v", arr)])
     with pytest.raises(FeatureFormatError, match="unknown feature file type"):
-        load_features(tmp_path / "f.npy")
+        load_features(tmp_path / "f.bin")
     with pytest.raises(FileNotFoundError, match="missing.tsv"):
         read_tsv(tmp_path / "missing.tsv")

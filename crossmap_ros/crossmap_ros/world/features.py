@@ -10,6 +10,11 @@ HDF5 (our layout, chosen so that a file opens with one read, not one per viewpoi
   /scans       utf-8 strings (N,)
   /viewpoints  utf-8 strings (N,)
   attrs: num_views = 36, feature_dim = F, image_w, image_h, vfov.
+(The HAMT/DUET layout, one dataset per `<scan>_<viewpoint>`, is converted by world/feature_import.py.)
+
+NPY (large feature sets, memory-mapped rather than read: ResNet-152 features of R2R are 3 GB as
+float32): `<name>.npy` float16 or float32 (N, 36, F) and `<name>.keys.tsv`, one
+`scan<TAB>viewpoint` line per row in row order. Rows are converted to float32 one at a time.
 """
 
 from __future__ import annotations
@@ -52,12 +57,20 @@ def _raise_field_size_limit() -> None:
             limit //= 2
 
 
+STORED_DTYPES = (np.float16, np.float32)
+"""Dtypes a store keeps as they are (float16 halves a large file; `get` always returns float32)."""
+_CHECK_ROWS = 256
+"""Viewpoints per block of the NaN/inf check, so a memory-mapped file is never read whole."""
+
+
 class FeatureStore:
-    """In-memory (N, 36, F) float32 panorama features indexed by (scan, viewpoint)."""
+    """(N, 36, F) panorama features indexed by (scan, viewpoint), in memory or memory-mapped."""
 
     def __init__(self, keys: list[Key], array: np.ndarray, source: str = "<memory>") -> None:
         self.source = source
-        array = np.ascontiguousarray(array, dtype=np.float32)
+        if array.dtype not in STORED_DTYPES:
+            array = array.astype(np.float32)
+        array = np.ascontiguousarray(array)
         if array.ndim != 3 or array.shape[1] != NUM_VIEWS or array.shape[0] != len(keys):
             raise FeatureFormatError(
                 f"{source}: features must have shape ({len(keys)}, {NUM_VIEWS}, F), got {array.shape}"
@@ -97,7 +110,14 @@ class FeatureStore:
         row = self._index.get((scan, vp))
         if row is None:
             raise MissingFeatureError(f"{self.source}: no features for scan {scan} viewpoint {vp}")
-        return self._array[row]
+        return self._row(row)
+
+    def _row(self, row: int) -> np.ndarray:
+        if self._array.dtype == np.float32:
+            return self._array[row]
+        out = self._array[row].astype(np.float32)
+        out.setflags(write=False)
+        return out
 
     def keys(self) -> list[Key]:
         """All (scan, viewpoint) keys in file order."""
@@ -105,8 +125,8 @@ class FeatureStore:
 
     def items(self) -> Iterator[tuple[Key, np.ndarray]]:
         """((scan, vp), (36, F)) pairs in file order."""
-        for key in self._keys:
-            yield key, self._array[self._index[key]]
+        for row, key in enumerate(self._keys):
+            yield key, self._row(row)
 
     def __contains__(self, key: object) -> bool:
         return key in self._index
@@ -140,8 +160,11 @@ def _check_panorama(feats: np.ndarray, scan: str, vp: str, source: str) -> np.nd
 
 
 def _check_finite(array: np.ndarray, keys: list[Key], source: str) -> None:
-    """Reject NaN/inf, naming the first offending viewpoint."""
-    bad = ~np.isfinite(array).all(axis=(1, 2))
+    """Reject NaN/inf, naming the first offending viewpoint; block by block (memory maps)."""
+    bad = np.concatenate([
+        ~np.isfinite(array[start:start + _CHECK_ROWS]).all(axis=(1, 2))
+        for start in range(0, len(array), _CHECK_ROWS)
+    ] or [np.zeros(0, dtype=bool)])
     if bad.any():
         scan, vp = keys[int(np.argmax(bad))]
         raise FeatureFormatError(
@@ -184,14 +207,10 @@ def write_tsv(
     return count
 
 
-def read_tsv(path: str | Path) -> FeatureStore:
-    """Read an R2R feature TSV into a FeatureStore (F inferred, checked equal on every row)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"feature file not found: {path}")
+def iter_tsv(path: str | Path) -> Iterator[tuple[str, str, np.ndarray]]:
+    """Stream (scan, vp, (36, F) float32) rows of an R2R feature TSV, one row in memory at a time."""
+    path = _require_file(path)
     _raise_field_size_limit()
-    keys: list[Key] = []
-    rows: list[np.ndarray] = []
     dim: int | None = None
     with path.open(newline="") as handle:
         reader = csv.DictReader(handle, delimiter="\t", fieldnames=TSV_FIELDNAMES)
@@ -203,11 +222,26 @@ def read_tsv(path: str | Path) -> FeatureStore:
                     f"feature dimension {arr.shape[1]} differs from earlier rows ({dim})"
                 )
             dim = arr.shape[1]
-            keys.append((item["scanId"], item["viewpointId"]))
-            rows.append(arr)
-    if not rows:
+            yield item["scanId"], item["viewpointId"], arr  # type: ignore[misc]
+    if dim is None:
         raise FeatureFormatError(f"{path}: no feature rows")
+
+
+def read_tsv(path: str | Path) -> FeatureStore:
+    """Read an R2R feature TSV into a FeatureStore (F inferred, checked equal on every row)."""
+    keys: list[Key] = []
+    rows: list[np.ndarray] = []
+    for scan, vp, arr in iter_tsv(path):
+        keys.append((scan, vp))
+        rows.append(arr)
     return FeatureStore(keys, np.stack(rows), str(path))
+
+
+def _require_file(path: str | Path) -> Path:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"feature file not found: {path}")
+    return path
 
 
 def _decode_row(item: dict[str, str | None], path: Path, line: int) -> np.ndarray:
@@ -250,13 +284,14 @@ def read_hdf5(path: str | Path) -> FeatureStore:
     """Read the HDF5 layout of this module's docstring into a FeatureStore."""
     import h5py
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"feature file not found: {path}")
+    path = _require_file(path)
     with h5py.File(path, "r") as handle:
         for name in ("features", "scans", "viewpoints"):
             if name not in handle:
-                raise FeatureFormatError(f"{path}: missing dataset /{name}")
+                raise FeatureFormatError(
+                    f"{path}: missing dataset /{name} (a file with one dataset per <scan>_<viewpoint>, as "
+                    "HAMT and DUET release, is imported by `crossmap world link-r2r --features`)"
+                )
         array = handle["features"][()]
         scans = [s.decode() if isinstance(s, bytes) else str(s) for s in handle["scans"][()]]
         vps = [s.decode() if isinstance(s, bytes) else str(s) for s in handle["viewpoints"][()]]
@@ -267,11 +302,45 @@ def read_hdf5(path: str | Path) -> FeatureStore:
     return FeatureStore(list(zip(scans, vps)), array, str(path))
 
 
+def npy_keys_path(path: str | Path) -> Path:
+    """The key index beside an NPY feature file: `<name>.keys.tsv`."""
+    path = Path(path)
+    return path.with_name(path.stem + ".keys.tsv")
+
+
+def write_npy_keys(path: str | Path, keys: list[Key]) -> None:
+    """Write the key index of an NPY feature file (one `scan<TAB>viewpoint` line per row)."""
+    Path(path).write_text("".join(f"{scan}\t{vp}\n" for scan, vp in keys))
+
+
+def read_npy(path: str | Path) -> FeatureStore:
+    """Memory-map an NPY feature file and its key index (see the module docstring)."""
+    path = _require_file(path)
+    index = _require_file(npy_keys_path(path))
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except ValueError as error:
+        raise FeatureFormatError(f"{path}: not a readable .npy array (truncated?): {error}") from None
+    keys: list[Key] = []
+    for line, text in enumerate(index.read_text().splitlines(), start=1):
+        fields = text.split("\t")
+        if len(fields) != 2 or not all(fields):
+            raise FeatureFormatError(f"{index}:{line}: expected 'scan<TAB>viewpoint', got {text!r}")
+        keys.append((fields[0], fields[1]))
+    if array.dtype not in STORED_DTYPES:
+        raise FeatureFormatError(f"{path}: dtype must be float16 or float32, got {array.dtype}")
+    if array.ndim != 3 or array.shape[0] != len(keys):
+        raise FeatureFormatError(f"{path}: {array.shape[0] if array.ndim else 0} rows but {index} lists {len(keys)} keys")
+    return FeatureStore(keys, array, str(path))
+
+
 def load_features(path: str | Path) -> FeatureStore:
-    """Read a feature file, choosing the format by suffix (.tsv, or .h5/.hdf5)."""
+    """Read a feature file, choosing the format by suffix (.tsv, .h5/.hdf5 or .npy)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".tsv":
         return read_tsv(path)
     if suffix in (".h5", ".hdf5"):
         return read_hdf5(path)
-    raise FeatureFormatError(f"{path}: unknown feature file type {suffix!r} (expected .tsv, .h5 or .hdf5)")
+    if suffix == ".npy":
+        return read_npy(path)
+    raise FeatureFormatError(f"{path}: unknown feature file type {suffix!r} (expected .tsv, .h5, .hdf5 or .npy)")

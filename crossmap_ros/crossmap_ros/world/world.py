@@ -5,7 +5,10 @@ World directory (the embedded procedural world and real data share it):
                                       "features": "features/panorama.tsv", ...}
   connectivity/<scan>_connectivity.json, connectivity/scans.txt
   r2r/R2R_<split>.json, r2r/scans_<split>.txt
-  features/panorama.tsv (or .h5/.hdf5)
+  features/panorama.tsv (or .h5/.hdf5, or .npy + .keys.tsv)
+A world is refused at load when it is partial (an interrupted write, a cut copy): every viewpoint
+of the graphs must have features, and when world.json records `feature_rows` / `feature_bytes`
+the feature file must have exactly those, so a file cut at a row boundary is caught too.
 """
 
 from __future__ import annotations
@@ -20,6 +23,10 @@ from typing import Any
 from crossmap_ros.world.features import FeatureFormatError, FeatureStore, load_features
 from crossmap_ros.world.graph import NavGraph, load_scans, read_scan_list
 from crossmap_ros.world.r2r import Episode, load_r2r
+
+
+class IncompleteWorldError(FeatureFormatError):
+    """A world whose feature file is partial; the message names the file and what is missing."""
 
 
 @dataclass
@@ -60,6 +67,8 @@ class World:
             raise ValueError(f"{meta_path}: not valid JSON ({error})") from None
         if not isinstance(meta, dict):
             raise ValueError(f"{meta_path}: expected a JSON object")
+        if meta.get("features"):
+            _check_recorded_size(root / meta["features"], meta, meta_path)
         features_file = root / meta["features"] if with_features and meta.get("features") else None
         world = cls.from_parts(root / "connectivity", root / "r2r", features_file, meta=meta)
         expected = meta.get("feature_dim")
@@ -91,11 +100,48 @@ class World:
             p.stem[len("scans_"):]: read_scan_list(p) for p in sorted(r2r_dir.glob("scans_*.txt"))
         }
         features = load_features(features_file) if features_file is not None else None
+        if features is not None:
+            rows = (meta or {}).get("feature_rows")
+            if rows is not None and rows != len(features):
+                raise IncompleteWorldError(
+                    f"{features.source}: {len(features)} feature rows but world.json records {rows} "
+                    "(a partial or cut file; remake the world)"
+                )
+            check_feature_coverage(features, graphs)
         info = dict(meta or {"name": Path(connectivity_dir).parent.name, "kind": "matterport"})
         if features is not None:
             info.setdefault("feature_dim", features.feature_dim)
             info.setdefault("features", str(features_file))
         return cls(graphs, features, episodes, info, scan_lists)
+
+
+def check_feature_coverage(features: FeatureStore, graphs: dict[str, NavGraph]) -> None:
+    """Every viewpoint of every graph has features, else IncompleteWorldError naming the file and the gap."""
+    missing = [(scan, vp) for scan, graph in graphs.items() for vp in graph.nodes if (scan, vp) not in features]
+    if missing:
+        total = sum(len(g) for g in graphs.values())
+        scan, vp = missing[0]
+        raise IncompleteWorldError(
+            f"{features.source}: no features for {len(missing)} of {total} viewpoints "
+            f"(first: scan {scan} viewpoint {vp}); the file is partial or belongs to other graphs"
+        )
+
+
+def _check_recorded_size(path: Path, meta: dict[str, Any], meta_path: Path) -> None:
+    """The feature file exists and has the byte size world.json records (cheap: no read)."""
+    if not path.is_file():
+        raise IncompleteWorldError(f"{meta_path}: its feature file {path} is missing")
+    expected = meta.get("feature_bytes")
+    if expected is not None and path.stat().st_size != expected:
+        raise IncompleteWorldError(
+            f"{path}: {path.stat().st_size} bytes but {meta_path} records {expected} "
+            "(a partial or cut file; remake the world)"
+        )
+
+
+def feature_file_record(path: Path, rows: int) -> dict[str, int]:
+    """The `feature_rows` and `feature_bytes` entries of world.json for a finished feature file."""
+    return {"feature_rows": rows, "feature_bytes": path.stat().st_size}
 
 
 def _split_names(r2r_dir: Path) -> list[str]:

@@ -2,11 +2,14 @@
 
 Houses are split like R2R (train / val_unseen / test houses; val_seen = new paths in train
 houses; aug = unlabeled paths in train houses). Every house draws from its own random streams
-derived from (seed, house index), so the bytes written depend only on the arguments.
+derived from (seed, house index), so the bytes written depend only on the arguments. The world is
+written into a temporary folder beside `out_dir` and swapped in when complete, so an interrupted
+run leaves the previous world whole (or none), never new features beside an old world.json.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -15,6 +18,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from crossmap_ros.outputs import OutputPathError, atomic_dir
 from crossmap_ros.world.features import write_tsv
 from crossmap_ros.world.graph import write_connectivity
 from crossmap_ros.world.procedural.catalog import CATEGORIES, ROOM_TYPES
@@ -25,6 +29,7 @@ from crossmap_ros.world.procedural.panorama import (
 )
 from crossmap_ros.world.procedural.paths import PathSample, sample_paths
 from crossmap_ros.world.r2r import Episode, save_r2r
+from crossmap_ros.world.world import feature_file_record
 
 DEFAULT_SEED = 2024
 DEFAULT_HOUSES = 90
@@ -60,6 +65,16 @@ def house_split(houses: int) -> dict[str, int]:
     return {"train": houses - val - test, "val_unseen": val, "test": test}
 
 
+def check_replaceable(out_dir: str | Path) -> Path:
+    """`out_dir` may be replaced by a world: absent, empty, or a world already (never other files)."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputPathError(f"cannot write the world to {out_dir}: it is a file")
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not (out_dir / "world.json").is_file():
+        raise OutputPathError(f"{out_dir} holds files but is not a world (no world.json); refusing to replace it")
+    return out_dir
+
+
 def generate_world(
     out_dir: str | Path,
     seed: int = DEFAULT_SEED,
@@ -69,9 +84,16 @@ def generate_world(
     aug_factor: int = AUG_FACTOR,
     progress: bool = True,
 ) -> WorldSummary:
-    """Generate `houses` houses and their R2R splits and features into `out_dir`."""
+    """Generate `houses` houses and their R2R splits and features into `out_dir` (atomically)."""
+    final = check_replaceable(out_dir)
+    with atomic_dir(final) as tmp:
+        summary = _write_world(tmp, seed, houses, paths_per_house, val_seen_per_house, aug_factor, progress)
+    return dataclasses.replace(summary, root=final)
+
+
+def _write_world(root: Path, seed: int, houses: int, paths_per_house: int, val_seen_per_house: int,
+                 aug_factor: int, progress: bool) -> WorldSummary:
     start = time.perf_counter()
-    root = Path(out_dir)
     counts = house_split(houses)
     roles = ["train"] * counts["train"] + ["val_unseen"] * counts["val_unseen"] + ["test"] * counts["test"]
     projection = appearance_projection()
@@ -104,13 +126,13 @@ def generate_world(
             for s in samples:
                 splits[split].append((house, s, [] if split == "aug" else writer.write(s, rng)))
     _write_r2r(root, splits, scans)
-    write_tsv(root / FEATURES_FILE, features)
+    rows = write_tsv(root / FEATURES_FILE, features)
     episodes = {k: len(v) for k, v in splits.items()}
     instructions = {k: sum(len(t[2]) for t in v) for k, v in splits.items()}
     meta = {
         "name": "procedural", "kind": "procedural", "seed": seed, "houses": houses,
         "feature_dim": FEATURE_DIM, "semantic_dim": SEMANTIC_DIM, "appearance_dim": APPEARANCE_DIM,
-        "features": FEATURES_FILE,
+        "features": FEATURES_FILE, **feature_file_record(root / FEATURES_FILE, rows),
         "semantic_layout": {"rooms": list(ROOM_TYPES), "objects": [c.name for c in CATEGORIES], "cues": list(CUES)},
         "episodes": episodes, "instructions": instructions,
     }
