@@ -13,6 +13,7 @@ from pathlib import Path
 
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import index_instructions, load_submission
+from crossmap_ros.outputs import check_output_file, write_text_atomic
 from crossmap_ros.world.graph import load_scans
 from crossmap_ros.world.r2r import load_r2r
 
@@ -53,10 +54,13 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def run_agent_eval(args: argparse.Namespace) -> int:
     """Roll out a checkpoint or reference agent on --world's --split; print the aggregate."""
+    from crossmap_ros.train.evaluate import metrics_path
     from crossmap_ros.train.evaluate import run_agent_eval as evaluate_agent
 
     if args.world is None or args.out is None:
         raise ValueError("--checkpoint and --agent need --world and --out")
+    check_output_file(args.out)
+    check_output_file(metrics_path(args.out))
     summary = evaluate_agent(args.world, args.split, args.out, checkpoint=args.checkpoint,
                              agent=args.agent, device=args.device)
     print(json.dumps(summary, indent=1))
@@ -65,6 +69,8 @@ def run_agent_eval(args: argparse.Namespace) -> int:
 
 def run_trajectory_eval(args: argparse.Namespace) -> int:
     """Score the trajectory file against the split; print the aggregate, optionally write --out."""
+    if args.out is not None:
+        check_output_file(args.out)
     episodes = load_r2r(args.split)
     trajectories = load_submission(args.trajectories)
     by_instr = index_instructions(episodes)
@@ -74,6 +80,5 @@ def run_trajectory_eval(args: argparse.Namespace) -> int:
     print(json.dumps(summary, indent=1))
     if args.out is not None:
         report = {"aggregate": summary, "episodes": [r.as_dict() for r in results]}
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=1))
+        write_text_atomic(args.out, json.dumps(report, indent=1))
     return 0

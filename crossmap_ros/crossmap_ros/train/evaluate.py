@@ -15,6 +15,7 @@ from torch import nn
 
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
+from crossmap_ros.outputs import write_text_atomic
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.distributed import DistInfo, gather_lists
 from crossmap_ros.train.env import STOP, NavEnv
@@ -77,6 +78,11 @@ def score(world, split: str, trajectories: list[dict]) -> tuple[dict[str, float]
     return summary, [r.as_dict() for r in results]
 
 
+def metrics_path(out: Path) -> Path:
+    """Where run_agent_eval writes the metrics of the trajectories it writes to `out`."""
+    return out.with_name(out.stem + ".metrics.json")
+
+
 def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | None = None,
                    agent: str | None = None, device: str = "cpu", batch_size: int = 64,
                    max_steps: int | None = None) -> dict[str, float]:
@@ -86,6 +92,7 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     per-episode metrics. The checkpoint's training ablation (blanked language, zeroed vision) and
     step limit are applied, so a policy is scored under the inputs it was trained with.
     """
+    from crossmap_ros.model.config import MAX_TOKENS
     from crossmap_ros.model.language import InstructionTokenizer
     from crossmap_ros.train.checkpointing import load_policy
     from crossmap_ros.train.env import WorldTables
@@ -98,16 +105,16 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     if checkpoint is not None:
         model, info = load_policy(Path(checkpoint), torch.device(device))
     ablation = info.get("ablation", "none")
-    data = InstructionDataset.build(world.split(split), InstructionTokenizer(), ablation)
+    max_tokens = model.config.max_tokens if model is not None else MAX_TOKENS  # what it was trained with
+    data = InstructionDataset.build(world.split(split), InstructionTokenizer(max_tokens), ablation)
     env = NavEnv(tables, max_steps or info.get("max_steps", 15), blind=ablation == "no_vision")
     if model is not None:
         trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
     else:
         trajectories = reference_trajectories(agent or "shortest", env, data)
     summary, episodes = score(world, split, trajectories)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(trajectories))
+    write_text_atomic(out, json.dumps(trajectories))
     report = {"agent": str(checkpoint) if checkpoint else agent, "split": split, "ablation": ablation,
               "aggregate": summary, "episodes": episodes}
-    out.with_name(out.stem + ".metrics.json").write_text(json.dumps(report, indent=1))
+    write_text_atomic(metrics_path(out), json.dumps(report, indent=1))
     return summary

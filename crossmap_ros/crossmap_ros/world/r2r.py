@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from crossmap_ros.outputs import write_text_atomic
 from crossmap_ros.world.graph import NavGraph
 
 REQUIRED = ("path_id", "scan", "path", "heading", "distance", "instructions")
@@ -147,10 +148,8 @@ def load_r2r(
 
 
 def save_r2r(path: str | Path, episodes: Iterable[Episode]) -> None:
-    """Write episodes as an R2R JSON file (extras written back as top-level keys)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([ep.to_json() for ep in episodes], indent=1))
+    """Write episodes as an R2R JSON file (extras written back as top-level keys), atomically."""
+    write_text_atomic(path, json.dumps([ep.to_json() for ep in episodes], indent=1))
 
 
 def expand_instructions(episodes: Sequence[Episode]) -> list[InstructionItem]:
