@@ -4,8 +4,11 @@ What the ROS speaker node calls (no rclpy here). The path is turned into the CMT
 exactly as training walks a reference path (view toward each traversed edge ++ [cos th, sin th,
 cos ph, sin ph, rho] relative to the heading before the move; zeros at the start), then into
 o_a(t) by the CMT's first action-decoder layer (or kept raw for a speaker trained without a CMT),
-and the speaker decodes the instruction (beam search, or greedy with beam_size 1).
-The robot's heading at the first node defaults to the heading of the first edge.
+and the speaker decodes the instruction (beam search, or greedy with beam_size 1, with n-gram
+repetition blocking and a length penalty).
+The robot's heading at the first node, when not given, is the heading of the episode whose path
+this is (any split of the world), else 0 (facing +y). It used to be the first edge's heading,
+which made every first move read "straight ahead".
 """
 
 from __future__ import annotations
@@ -25,6 +28,12 @@ from .layers import causal_mask
 from .speaker import CrossMapSpeaker
 
 FEATURE_KINDS = ("cmt_o_a", "raw_actions")
+NO_REPEAT_NGRAM = 4
+"""No subword 4-gram twice in one instruction: stops loops ("walk into the hallway and walk into
+the hallway"), while a 3-gram such as "walk into the" may recur legitimately."""
+LENGTH_PENALTY = 1.0
+"""The beam's final pick divides summed log-probabilities by length**LENGTH_PENALTY."""
+UNKNOWN_HEADING = 0.0
 
 
 @torch.no_grad()
@@ -54,7 +63,7 @@ def path_action_tokens(graph: Any, features: Any, path: Sequence[str], heading: 
     moves = [graph.relative(a, b) for a, b in zip(path[:-1], path[1:])]
     f = features.feature_dim
     tokens = np.zeros((len(path), f + 5), dtype=np.float32)
-    current = moves[0][0] if heading is None and moves else float(heading or 0.0)
+    current = UNKNOWN_HEADING if heading is None else float(heading)
     for t, ((h, e, d), a) in enumerate(zip(moves, path[:-1])):
         tokens[t + 1, :f] = features.get(graph.scan, a)[view_index(h, e)]
         tokens[t + 1, f:] = candidate_angle_features(current, [h], [e], [d])[0]
@@ -66,15 +75,18 @@ class PathDescriber:
     """A speaker (and the CMT whose o_a it reads) ready to describe paths on any world."""
 
     def __init__(self, speaker: CrossMapSpeaker, cmt: CrossMapTransformer | None,
-                 device: str | torch.device = "cpu") -> None:
+                 device: str | torch.device = "cpu", no_repeat_ngram: int = NO_REPEAT_NGRAM,
+                 length_penalty: float = LENGTH_PENALTY) -> None:
         self.device = torch.device(device)
+        self.no_repeat_ngram, self.length_penalty = no_repeat_ngram, length_penalty
         self.speaker = speaker.to(self.device).eval()
         self.cmt = None if cmt is None else cmt.to(self.device).eval()
         self.tokenizer = InstructionTokenizer(speaker.config.max_tokens)
 
     @classmethod
     def from_checkpoints(cls, cmt_dir: str | Path, speaker_dir: str | Path | None = None,
-                         device: str = "cpu") -> PathDescriber:
+                         device: str = "cpu", no_repeat_ngram: int = NO_REPEAT_NGRAM,
+                         length_penalty: float = LENGTH_PENALTY) -> PathDescriber:
         """Load the CMT from `cmt_dir` and the speaker from `speaker_dir` (default cmt_dir/speaker)."""
         speaker_dir = Path(speaker_dir) if speaker_dir is not None else Path(cmt_dir) / "speaker"
         speaker = load_model(speaker_dir, device)
@@ -96,7 +108,7 @@ class PathDescriber:
             if expected and expected != weights_digest(cmt_dir):
                 raise CheckpointError(f"{speaker_dir}: speaker learned the o_a of another CMT "
                                       f"({state.get('cmt', 'unknown')}), not of {cmt_dir}")
-        return cls(speaker, cmt, device)
+        return cls(speaker, cmt, device, no_repeat_ngram, length_penalty)
 
     def describe_tokens(self, tokens: np.ndarray, beam_size: int = 3) -> str:
         """Instruction for one path given as action tokens (T, F+5)."""
@@ -115,7 +127,18 @@ class PathDescriber:
             x[i, :len(tokens)] = torch.from_numpy(tokens)
             mask[i, :len(tokens)] = True
         feats = action_features(self.cmt, x, mask) if self.cmt is not None else x
-        return self.speaker.generate(feats, mask, self.tokenizer, beam_size)
+        return self.speaker.generate(feats, mask, self.tokenizer, beam_size, None, self.length_penalty,
+                                     self.no_repeat_ngram)
+
+    def describe_episodes(self, world: Any, episodes: Sequence[Any], beam_size: int = 3,
+                          batch: int = 32) -> list[str]:
+        """One instruction per episode's path (from its own start heading), decoded in batches."""
+        texts: list[str] = []
+        for start in range(0, len(episodes), batch):
+            chunk = episodes[start:start + batch]
+            tokens = [path_action_tokens(world.graphs[ep.scan], world.features, ep.path, ep.heading) for ep in chunk]
+            texts += self.describe_token_batch(tokens, beam_size)
+        return texts
 
     def describe_on(self, graph: Any, features: Any, path: Sequence[str], beam_size: int = 3,
                     heading: float | None = None) -> str:
@@ -127,4 +150,15 @@ class PathDescriber:
         """Instruction for `path` in `scan` of a World (anything with .graphs and .features)."""
         if scan not in world.graphs:
             raise ValueError(f"unknown scan {scan!r}")
+        if heading is None:
+            heading = episode_heading(world, scan, path)
         return self.describe_on(world.graphs[scan], world.features, path, beam_size, heading)
+
+
+def episode_heading(world: Any, scan: str, path: Sequence[str]) -> float | None:
+    """Start heading of the episode (any split of `world`) whose path is `path`, else None."""
+    for episodes in getattr(world, "splits", {}).values():
+        for ep in episodes:
+            if ep.scan == scan and list(ep.path) == list(path):
+                return float(ep.heading)
+    return None

@@ -100,11 +100,13 @@ class CrossMapSpeaker(nn.Module):
     @torch.no_grad()
     def decode(
         self, o_a: torch.Tensor, path_mask: torch.Tensor, beam_size: int = 1,
-        max_len: int | None = None, length_penalty: float = 1.0,
+        max_len: int | None = None, length_penalty: float = 1.0, no_repeat_ngram: int = 0,
     ) -> torch.Tensor:
         """Token ids (B, max_len): [CLS] ... [SEP] [PAD]...; beam_size 1 is greedy decoding.
 
-        Beam scores are summed log-probabilities; the final pick divides by length**penalty.
+        Beam scores are summed log-probabilities; the final pick divides by length**penalty
+        (0: raw sums, which favour short outputs; larger: longer ones).
+        `no_repeat_ngram` n > 0 forbids any subword n-gram to occur twice in one output.
         """
         c = self.config
         max_len = max_len or c.max_tokens
@@ -120,6 +122,8 @@ class CrossMapSpeaker(nn.Module):
         for i in range(1, max_len):
             logp = self(o, pm, seqs, seqs != c.pad_id, "causal")[:, -1].log_softmax(-1)
             logp[:, [c.cls_id, c.pad_id, c.mask_id]] = float("-inf")
+            if no_repeat_ngram > 0:
+                _block_repeats(logp, seqs, no_repeat_ngram, c.pad_id)
             if i == max_len - 1:  # last slot: must close the sentence
                 logp[:, torch.arange(c.vocab_size, device=o.device) != c.sep_id] = float("-inf")
             logp[done] = float("-inf")
@@ -139,8 +143,20 @@ class CrossMapSpeaker(nn.Module):
 
     def generate(
         self, o_a: torch.Tensor, path_mask: torch.Tensor, tokenizer: InstructionTokenizer,
-        beam_size: int = 1, max_len: int | None = None,
+        beam_size: int = 1, max_len: int | None = None, length_penalty: float = 1.0,
+        no_repeat_ngram: int = 0,
     ) -> list[str]:
         """Instructions as text for B paths."""
-        ids = self.decode(o_a, path_mask, beam_size, max_len)
+        ids = self.decode(o_a, path_mask, beam_size, max_len, length_penalty, no_repeat_ngram)
         return [tokenizer.decode(row) for row in ids]
+
+
+def _block_repeats(logp: torch.Tensor, seqs: torch.Tensor, n: int, pad_id: int) -> None:
+    """Set -inf (in place) on each next token that would repeat an n-gram already in its sequence."""
+    if seqs.shape[1] < n:
+        return
+    windows = seqs.unfold(1, n, 1)  # (rows, W, n): every n-gram so far
+    prefix = seqs[:, seqs.shape[1] - n + 1:]  # the last n-1 tokens
+    seen = (windows[:, :, :-1] == prefix[:, None, :]).all(-1)
+    banned = torch.where(seen, windows[:, :, -1], torch.full_like(windows[:, :, -1], pad_id))
+    logp.scatter_(1, banned, float("-inf"))  # pad is already -inf: a harmless target

@@ -1,0 +1,79 @@
+"""Speaker metrics beyond n-gram overlap: are the rooms it names on the path, and does it repeat itself?
+
+rooms on path: every room word of an instruction (longest phrase first, whole words, after
+  `text_metrics.tokenize`) is mapped to its room type; a mention counts as on the path when some
+  viewpoint of the path lies in a room of that type. The score is on-path mentions / all mentions
+  over the corpus (micro average). Rooms named as landmarks off the path ("by the door to the
+  bathroom") count as off the path, so the generator's own instructions score below 1: compare a
+  speaker with the same figure for the human references.
+identical outputs: the fraction of paths whose instruction is word for word (after `tokenize`)
+  the instruction of at least one other path.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+
+from crossmap_ros.eval.text_metrics import tokenize
+from crossmap_ros.world.procedural.instructions import ROOM_WORDS
+from crossmap_ros.world.spoken import AUGMENT, HELD_OUT
+
+
+def _room_phrases() -> dict[tuple[str, ...], str]:
+    """Room name as tokens -> room type: the templates' names and the rewrites' (so a speaker
+    that learned those is measured too)."""
+    return {tuple(tokenize(word).split()): room
+            for table in (ROOM_WORDS, HELD_OUT.rooms, AUGMENT.rooms)
+            for room, words in table.items() for word in words}
+
+
+_BY_PHRASE = _room_phrases()
+_LONGEST = max(len(phrase) for phrase in _BY_PHRASE)
+
+
+def room_mentions(text: str) -> list[str]:
+    """Room types named in `text`, in order (the longest matching phrase wins at each position)."""
+    tokens = tokenize(text).split()
+    found, i = [], 0
+    while i < len(tokens):
+        for n in range(min(_LONGEST, len(tokens) - i), 0, -1):
+            room = _BY_PHRASE.get(tuple(tokens[i:i + n]))
+            if room is not None:
+                found.append(room)
+                i += n
+                break
+        else:
+            i += 1
+    return found
+
+
+def rooms_on_path(texts: Sequence[str], path_rooms: Sequence[set[str]]) -> dict[str, float]:
+    """Fraction of room mentions whose room type the path visits; also mentions per instruction."""
+    if len(texts) != len(path_rooms):
+        raise ValueError(f"{len(texts)} texts but {len(path_rooms)} paths")
+    mentions = on_path = naming = 0
+    for text, rooms in zip(texts, path_rooms):
+        named = room_mentions(text)
+        mentions += len(named)
+        on_path += sum(room in rooms for room in named)
+        naming += bool(named)
+    n = max(len(texts), 1)
+    return {"rooms_on_path": on_path / mentions if mentions else float("nan"),
+            "room_mentions": mentions, "room_mentions_per_instruction": mentions / n,
+            "instructions_naming_a_room": naming / n}
+
+
+def identical_outputs(texts: Sequence[str]) -> dict[str, float]:
+    """Fraction of instructions shared word for word with another path's; and how many are distinct."""
+    normal = [tokenize(t) for t in texts]
+    counts = Counter(normal)
+    shared = sum(1 for t in normal if counts[t] > 1)
+    n = max(len(texts), 1)
+    return {"identical_fraction": shared / n, "distinct": len(counts), "count": len(texts)}
+
+
+def path_room_types(path: Sequence[str], rooms_of_scan: Mapping[str, str]) -> set[str]:
+    """Room types the path's viewpoints lie in."""
+    return {rooms_of_scan[vp] for vp in path if vp in rooms_of_scan}
+

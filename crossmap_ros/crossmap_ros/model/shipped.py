@@ -1,0 +1,63 @@
+"""Where the shipped (default) navigator and speaker live, for everything run without --checkpoint.
+
+The model ships inside the Python package, `crossmap_ros/models/embedded/`: `cmt/` (the CMT),
+`speaker/` (the CrossMap Speaker that reads that CMT's o_a) and `MODEL.md` (the model card), as
+compact checkpoints (model/compact.py). pip and colcon install it as package data, so the path is
+the same for a source checkout, an editable install and a ROS workspace. `CROSSMAP_MODEL_DIR`
+points the same lookups at another exported folder (tests, or a user's own export).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ENV_VAR = "CROSSMAP_MODEL_DIR"
+PACKAGE_MODEL_DIR = Path(__file__).resolve().parents[1] / "models" / "embedded"
+EXPORT_HINT = ("train one (`crossmap train`, `crossmap train --phase speaker`) and export it with "
+               "`crossmap export-model --checkpoint RUN/best --speaker SPEAKER_RUN/speaker "
+               "--world artifacts/world --out crossmap_ros/crossmap_ros/models/embedded`, or pass a "
+               "checkpoint explicitly")
+
+
+class ShippedModelMissing(FileNotFoundError):
+    """No shipped model is installed where it was looked for; the message says what to do."""
+
+
+def shipped_model_dir() -> Path:
+    """The folder of the shipped model ($CROSSMAP_MODEL_DIR, else the package's models/embedded)."""
+    override = os.environ.get(ENV_VAR)
+    folder = Path(override).expanduser() if override else PACKAGE_MODEL_DIR
+    missing = [part for part in ("cmt", "speaker") if not (folder / part / "config.json").is_file()]
+    if missing:
+        where = f"${ENV_VAR}={override}" if override else str(folder)
+        raise ShippedModelMissing(f"no shipped model in {where} (missing {', '.join(missing)}/config.json): "
+                                  f"{EXPORT_HINT}")
+    return folder
+
+
+def default_checkpoint() -> Path:
+    """The shipped CMT checkpoint folder."""
+    return shipped_model_dir() / "cmt"
+
+
+def default_speaker() -> Path:
+    """The shipped speaker checkpoint folder (it reads the o_a of `default_checkpoint()`)."""
+    return shipped_model_dir() / "speaker"
+
+
+def is_shipped() -> bool:
+    """Whether a shipped model is available (for callers that fall back, e.g. tests that skip)."""
+    try:
+        shipped_model_dir()
+    except ShippedModelMissing:
+        return False
+    return True
+
+
+def resolve_checkpoints(cmt: str | Path | None, speaker: str | Path | None = None) -> tuple[Path, Path | None]:
+    """(CMT, speaker) folders: the shipped pair when no CMT is given, else the given ones
+    (speaker None: the describer's default, CMT/speaker)."""
+    if not cmt:
+        return default_checkpoint(), Path(speaker) if speaker else default_speaker()
+    return Path(cmt), Path(speaker) if speaker else None
