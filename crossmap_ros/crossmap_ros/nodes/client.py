@@ -22,7 +22,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 from std_msgs.msg import String
 
-from crossmap_ros.nodes.common import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, PANORAMA_QOS
+from crossmap_ros.nodes.common import (
+    ACTION_QOS,
+    COMMAND_QOS,
+    DIAGNOSTICS_QOS,
+    LATCHED_QOS,
+    PANORAMA_QOS,
+    SERVICE_QOS,
+)
 
 Feedback = FollowInstruction.Feedback
 FeedbackCallback = Callable[[Feedback], None]
@@ -42,10 +49,12 @@ class CrossMapClient:
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = rclpy.create_node(name, context=self._context)
-        self._edges = self.node.create_client(GetAdjacentEdges, f"{map_server}/get_adjacent_edges")
-        self._reset = self.node.create_client(ResetRobot, f"{map_server}/reset")
-        self._describe = self.node.create_client(DescribePath, describe_service)
-        self._follow = ActionClient(self.node, FollowInstruction, f"{navigator}/follow_instruction")
+        self._edges = self.node.create_client(GetAdjacentEdges, f"{map_server}/get_adjacent_edges",
+                                              qos_profile=SERVICE_QOS)
+        self._reset = self.node.create_client(ResetRobot, f"{map_server}/reset", qos_profile=SERVICE_QOS)
+        self._describe = self.node.create_client(DescribePath, describe_service, qos_profile=SERVICE_QOS)
+        self._follow = ActionClient(self.node, FollowInstruction, f"{navigator}/follow_instruction",
+                                    feedback_sub_qos_profile=SERVICE_QOS, **ACTION_QOS)
         self._instruction_pub = self.node.create_publisher(String, instruction_topic, COMMAND_QOS)
         self._waypoint_pub = self.node.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
         self._panorama_pub = self.node.create_publisher(Panorama, panorama_topic, PANORAMA_QOS)
@@ -95,6 +104,7 @@ class CrossMapClient:
     def send_goal(self, instruction: str, max_steps: int = 0,
                   on_feedback: FeedbackCallback | None = None, timeout_s: float = 30.0) -> Any:
         """Send a FollowInstruction goal; returns the goal handle (check `.accepted`)."""
+        _refuse_nul(instruction)
         if not self._follow.wait_for_server(timeout_sec=timeout_s):
             raise ServerUnavailable(f"navigator action server not available after {timeout_s:.0f} s")
         callback = (lambda msg: on_feedback(msg.feedback)) if on_feedback else None
@@ -126,6 +136,7 @@ class CrossMapClient:
 
     def publish_instruction(self, text: str, timeout_s: float = 10.0) -> None:
         """Send an instruction on /nav_instruction (the action-less interface)."""
+        _refuse_nul(text)
         self._publish(self._instruction_pub, String(data=text), timeout_s)
 
     def publish_waypoint(self, node_id: str, timeout_s: float = 10.0) -> None:
@@ -215,3 +226,11 @@ class CrossMapClient:
         if not done.wait(timeout_s):
             raise ServerUnavailable(f"no answer within {timeout_s:.1f} s")
         return future.result()
+
+
+def _refuse_nul(text: str) -> None:
+    """ValueError for a NUL character: a ROS string ends there, so the rest would be cut silently."""
+    index = text.find("\0")
+    if index >= 0:
+        raise ValueError(f"instruction contains a NUL character at index {index}: ROS strings end at "
+                         "NUL, so everything after it would be lost; remove it")

@@ -7,6 +7,9 @@ QoS choices (one place, so publishers and subscribers cannot disagree):
   best-effort (sensor-data) drop would stall a run until its timeout; transient local lets a
   navigator started after the map server receive the panorama of the robot's current node.
 - latched state (map markers, pose, last path): reliable, keep-last 1, transient local.
+- services and actions: reliable, keep-last 100. rclpy's default (10) let a server keep only the
+  10 newest of a burst of requests and drop the rest unanswered; 100 holds a burst of 50 describe
+  calls or 20 goals with room to spare. Clients need the same depth for their side of the queue.
 """
 
 from __future__ import annotations
@@ -41,6 +44,13 @@ DIAGNOSTICS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
+
+SERVICE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+# The goal, result and cancel services of an action, for its server and its clients.
+ACTION_QOS = {f"{name}_service_qos_profile": SERVICE_QOS for name in ("goal", "result", "cancel")}
 
 MAP_FRAME = "map"
 

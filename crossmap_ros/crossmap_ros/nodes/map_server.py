@@ -29,6 +29,7 @@ from crossmap_ros.nodes.common import (
     LATCHED_QOS,
     MAP_FRAME,
     PANORAMA_QOS,
+    SERVICE_QOS,
     StartupError,
     declare,
     spin_nodes,
@@ -71,8 +72,8 @@ class MapServer(Node):
         self._pose_pub = self.create_publisher(PoseStamped, "~/pose", LATCHED_QOS)
         self._map_pub = self.create_publisher(MarkerArray, "~/map_markers", LATCHED_QOS)
         self.create_subscription(Waypoint, waypoint_topic, self._on_waypoint, COMMAND_QOS)
-        self.create_service(GetAdjacentEdges, "~/get_adjacent_edges", self._on_get_edges)
-        self.create_service(ResetRobot, "~/reset", self._on_reset)
+        self.create_service(GetAdjacentEdges, "~/get_adjacent_edges", self._on_get_edges, qos_profile=SERVICE_QOS)
+        self.create_service(ResetRobot, "~/reset", self._on_reset, qos_profile=SERVICE_QOS)
         self.create_timer(1.0 / MOTION_RATE_HZ, self._on_motion_tick)
 
         self._graph: NavGraph

@@ -35,11 +35,13 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from crossmap_ros.nodes.common import (
+    ACTION_QOS,
     COMMAND_QOS,
     DIAGNOSTICS_QOS,
     LATCHED_QOS,
     MAP_FRAME,
     PANORAMA_QOS,
+    SERVICE_QOS,
     declare,
     spin_nodes,
 )
@@ -121,7 +123,7 @@ class Navigator(Node):
         self._action = ActionServer(
             self, FollowInstruction, "~/follow_instruction", self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=group,
+            callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, **ACTION_QOS,
         )
         self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
 

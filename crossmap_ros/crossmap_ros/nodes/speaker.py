@@ -14,7 +14,7 @@ from crossmap_interfaces.msg import NavigatedPath
 from crossmap_interfaces.srv import DescribePath
 from rclpy.node import Node
 
-from crossmap_ros.nodes.common import LATCHED_QOS, StartupError, declare, spin_nodes
+from crossmap_ros.nodes.common import LATCHED_QOS, SERVICE_QOS, StartupError, declare, spin_nodes
 from crossmap_ros.world.world import World
 
 
@@ -40,7 +40,7 @@ class Speaker(Node):
         self._describer, self._error = self._load(speaker_dir, device, threads)
         self._last: NavigatedPath | None = None
         self.create_subscription(NavigatedPath, path_topic, self._on_path, LATCHED_QOS)
-        self.create_service(DescribePath, service, self._on_describe)
+        self.create_service(DescribePath, service, self._on_describe, qos_profile=SERVICE_QOS)
 
     def _load(self, speaker_dir: str, device: str, threads: int) -> tuple[Any, str]:
         """The describer, or None and why: the node keeps serving and answers with the reason."""
