@@ -22,6 +22,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from crossmap_ros.model.config import MAX_TOKENS
+from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.train.dbt_cli import add_dbt_arguments
 from crossmap_ros.train.speaker_cli import add_speaker_arguments
@@ -45,7 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=float)
     parser.add_argument("--betas", type=float, nargs=2, metavar=("B1", "B2"),
                         help="Adam betas (default 0.9 0.999; the paper preset keeps Table 1's printed 0.99 0.9)")
-    parser.add_argument("--eval-every", type=int)
+    parser.add_argument("--eval-every", type=int, help="updates between periodic evaluations (> 0)")
+    parser.add_argument("--max-tokens", type=int,
+                        help="instruction length in subword tokens incl. CLS and SEP (paper: 42; 16%% of R2R "
+                             "instructions are longer; up to 512 with MiniLM's positions); navigation phase")
     parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
     parser.add_argument("--checkpoint-every", type=int)
     parser.add_argument("--seed", type=int)
@@ -98,12 +103,18 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
     if args.epochs is not None:
         world_size = int(os.environ.get("WORLD_SIZE", args.nproc))
         config.updates = math.ceil(args.epochs * _count_instructions(args.world) / (config.batch_size * world_size))
+    if args.max_tokens is not None:
+        recorded = config.model_overrides.get("max_tokens", MAX_TOKENS)
+        if args.resume and run_json.is_file() and recorded != args.max_tokens:
+            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with {recorded}")
+        config.model_overrides["max_tokens"] = args.max_tokens
     if config.pretrain_updates > config.updates:
         config = dataclasses.replace(config, pretrain_updates=config.updates)
-    return config, model, ablation
+    return config.validate(), model, ablation
 
 
 def run(args: argparse.Namespace) -> int:
+    check_output_dir(args.out)  # before any work, in every phase
     if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
         return _relaunch(args.nproc)
     if args.phase == "dbt":

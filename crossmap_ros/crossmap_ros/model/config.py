@@ -13,6 +13,7 @@ from typing import Any, TypeVar
 MINILM_VOCAB_SIZE = 30522
 MINILM_DIM = 384
 MAX_TOKENS = 42  # 40 subwords + CLS + SEP(EOS)
+MINILM_POSITIONS = 512  # MiniLM's position embeddings: the longest instruction it can start from
 
 T = TypeVar("T", bound="_JsonConfig")
 
@@ -49,6 +50,9 @@ def _check_heads(name: str, hidden: int, heads: int) -> None:
 
 def _check_words(name: str, config: Any) -> None:
     """MiniLM's pretrained subwords fix the vocabulary and width of the word embedding."""
+    limit = MINILM_POSITIONS if config.pretrained_words else None
+    if config.max_tokens < 3 or (limit and config.max_tokens > limit):
+        raise ValueError(f"{name}: max_tokens must be in [3, {limit or 'inf'}] (CLS, a subword, SEP), got {config.max_tokens}")
     if config.pretrained_words and (
         config.word_dim != MINILM_DIM or config.vocab_size != MINILM_VOCAB_SIZE
     ):

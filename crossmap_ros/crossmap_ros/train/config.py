@@ -64,6 +64,17 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    def validate(self) -> TrainConfig:
+        """Refuse at the start what would fail mid-run (a period of 0 divides by zero at update 1)."""
+        for name in ("updates", "batch_size", "eval_every", "eval_batch_size", "checkpoint_every",
+                     "log_every", "max_steps"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"train config: {name} must be > 0, got {getattr(self, name)}")
+        for name in ("pretrain_updates", "eval_episodes"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"train config: {name} must be >= 0, got {getattr(self, name)}")
+        return self
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         data = dict(data)

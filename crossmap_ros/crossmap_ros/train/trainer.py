@@ -81,14 +81,14 @@ class Trainer:
         self.out = Path(options.out)
         self.world = World.load(options.world)
         self.tables = WorldTables.build(self.world)
-        tokenizer = InstructionTokenizer()
+        self.model_config = model_config(options.model, config, self.tables.feature_dim)
+        tokenizer = InstructionTokenizer(self.model_config.max_tokens)
         self.data = {
             split: InstructionDataset.build(self.world.split(split), tokenizer, options.ablation)
             for split in ("train", *VAL_SPLITS) if split in self.world.splits
         }
         blind = options.ablation == "no_vision"
         self.env = NavEnv(self.tables, config.max_steps, blind)
-        self.model_config = model_config(options.model, config, self.tables.feature_dim)
         torch.manual_seed(config.seed)  # identical initial weights on every rank
         self.model = build_model(options.model, self.model_config).to(device)
         dist_utils.broadcast_parameters(self.model, info)
