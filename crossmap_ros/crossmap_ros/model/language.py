@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from .config import MAX_TOKENS, MINILM_DIM, MINILM_VOCAB_SIZE
+from .instruction_text import clean_instruction  # also the nodes' check, torch-free
 
 TOKENIZER_NAME = "sentence-transformers/all-MiniLM-L6-v2"
 
@@ -67,15 +68,19 @@ class InstructionTokenizer:
         self.vocab_size: int = len(self._tok)
 
     def encode(self, instructions: str | Sequence[str]) -> EncodedInstructions:
-        """Tokenize one instruction or a batch; raises ValueError for an empty instruction."""
+        """Tokenize one instruction or a batch (cleaned by `clean_instruction`); raises ValueError
+        for an instruction with nothing readable in it."""
         texts = [instructions] if isinstance(instructions, str) else list(instructions)
         if not texts:
             raise ValueError("no instructions given")
         rows, truncated = [], []
         for i, text in enumerate(texts):
             if not isinstance(text, str) or not text.strip():
-                raise ValueError(f"instruction {i} is empty or whitespace: {text!r}")
-            ids = self._tok.encode(text, add_special_tokens=False)
+                raise ValueError(f"instruction {i} is empty or whitespace: {str(text)[:80]!r}")
+            cleaned = clean_instruction(text)
+            if not cleaned:
+                raise ValueError(f"instruction {i} is empty once control and zero-width characters are removed: {text[:80]!r}")
+            ids = self._tok.encode(cleaned, add_special_tokens=False)
             if not ids:
                 raise ValueError(f"instruction {i} has no tokens: {text!r}")
             keep = self.max_tokens - 2
