@@ -100,6 +100,7 @@ def main() -> int:
 
     from crossmap_ros.model.checkpoint import read_config
     from crossmap_ros.nodes.client import CrossMapClient
+    from crossmap_ros.nodes.common import ros_yaw
     from crossmap_ros.nodes.launching import NodeProcess
     from crossmap_ros.world.world import World
 
@@ -131,7 +132,7 @@ def main() -> int:
                 while len(instruction_latency) < args.steps or len(step_latency) < args.steps:
                     episode = episodes[runs % len(episodes)]
                     runs += 1
-                    if not client.reset_robot(episode.path[0], episode.scan, episode.heading).success:
+                    if not client.reset_robot(episode.path[0], episode.scan, ros_yaw(episode.heading)).success:
                         raise RuntimeError(f"reset failed for {episode.scan}/{episode.path[0]}")
                     client.wait_for(lambda ep=episode: client.panoramas and client.panoramas[-1].node_id == ep.path[0])
                     n_paths, n_wp, n_pano = len(client.paths), len(client.waypoints), len(client.panoramas)

@@ -13,10 +13,13 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.rviz")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
+    # colcon runs `colcon test` with pytest only when the package declares it (else unittest, 0 tests).
+    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="crossmap_ros developers",
     maintainer_email="crossmap@example.org",
@@ -26,6 +29,7 @@ setup(
         "console_scripts": [
             "crossmap = crossmap_ros.cli:main",
             "map_server = crossmap_ros.nodes.map_server:main",
+            "topo_map_server = crossmap_ros.nodes.map_server:main",
             "navigator = crossmap_ros.nodes.navigator:main",
             "speaker = crossmap_ros.nodes.speaker:main",
             "bringup = crossmap_ros.nodes.bringup:main",

@@ -5,6 +5,6 @@ std_msgs/Header header             # stamp of the end of the run; frame_id is th
 string goal_id                     # instruction/goal the run served
 string instruction                 # the instruction as received
 string[] path                      # visited node ids, start first
-float64 start_heading              # [rad] robot heading at the first node, map frame
+float64 start_yaw                  # [rad] robot yaw at the first node, map frame (REP 103)
 uint8 reason                       # FollowInstruction.Result REASON_* code
 bool success                       # true when ended by STOP

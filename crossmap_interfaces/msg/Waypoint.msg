@@ -3,4 +3,4 @@
 std_msgs/Header header             # frame_id is the map frame
 string node_id                     # target node; must be adjacent to the robot's node
 geometry_msgs/Point position       # [m] target position in the map frame, when known
-string goal_id                     # instruction/goal this waypoint belongs to (may be empty)
+string goal_id                     # UUID (8-4-4-4-12 hex) of the run this waypoint belongs to (may be empty)

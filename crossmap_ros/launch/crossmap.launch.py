@@ -1,37 +1,54 @@
-"""Launch map_server, navigator and speaker (ROS installs with launch_ros; not runnable from PyPI wheels).
+"""Launch topo_map_server, navigator and speaker (and RViz with rviz:=true), optionally in a namespace.
 
   ros2 launch crossmap_ros crossmap.launch.py world:=/path/to/world checkpoint:=/path/to/cmt
+  ros2 launch crossmap_ros crossmap.launch.py world:=... checkpoint:=... namespace:=robot1 rviz:=true
+
+The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
+Any node that exits ends the launch, so the stack never runs half-started.
 """
 
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch import LaunchContext, LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from crossmap_ros.nodes.launching import launch_problems
+
+SHARE = Path(get_package_share_directory("crossmap_ros"))
+ARGUMENTS = {
+    "world": ("", "world directory (world.json, connectivity/, features/)"),
+    "checkpoint": ("", "CMT checkpoint directory (with speaker/ for the CMS)"),
+    "speaker_checkpoint": ("", "CMS checkpoint directory; empty: <checkpoint>/speaker"),
+    "device": ("cpu", "torch device: cpu, cuda, cuda:N"),
+    "namespace": ("", "namespace of every node, topic, service and action (e.g. robot1)"),
+    "params_file": (str(SHARE / "config" / "crossmap.yaml"), "parameter file (applied before the arguments)"),
+    "rviz": ("false", "also start RViz with config/crossmap.rviz"),
+}
+
+
+def _nodes(context: LaunchContext) -> list[Node]:
+    value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    problems = launch_problems(value["world"], value["checkpoint"])
+    if problems:
+        raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
+    overrides = {name: value[name] for name in ("world", "checkpoint", "speaker_checkpoint", "device")}
+    ends_launch = Shutdown(reason="a crossmap node exited; see its log above")
+    nodes = [
+        Node(package="crossmap_ros", executable=executable, name=name, namespace=value["namespace"],
+             output="screen", parameters=[value["params_file"], overrides], on_exit=ends_launch)
+        for executable, name in (("map_server", "topo_map_server"), ("navigator", "navigator"),
+                                 ("speaker", "speaker"))
+    ]
+    if value["rviz"].lower() in ("true", "1", "yes"):
+        nodes.append(Node(package="rviz2", executable="rviz2", namespace=value["namespace"], output="screen",
+                          arguments=["-d", str(SHARE / "config" / "crossmap.rviz")]))
+    return nodes
+
 
 def generate_launch_description() -> LaunchDescription:
-    default_params = str(Path(get_package_share_directory("crossmap_ros")) / "config" / "crossmap.yaml")
-    params_file = LaunchConfiguration("params_file")
-    overrides = {
-        "world": LaunchConfiguration("world"),
-        "checkpoint": LaunchConfiguration("checkpoint"),
-        "device": LaunchConfiguration("device"),
-    }
-    arguments = [
-        DeclareLaunchArgument("world", description="world directory (world.json, connectivity/, features/)"),
-        DeclareLaunchArgument("checkpoint", description="CMT checkpoint directory (with speaker/ for the CMS)"),
-        DeclareLaunchArgument("device", default_value="cpu", description="torch device"),
-        DeclareLaunchArgument("params_file", default_value=default_params, description="parameter file"),
-    ]
-    nodes = [
-        Node(package="crossmap_ros", executable="map_server", name="map_server", output="screen",
-             parameters=[params_file, {"world": overrides["world"]}]),
-        Node(package="crossmap_ros", executable="navigator", name="navigator", output="screen",
-             parameters=[params_file, {"checkpoint": overrides["checkpoint"], "device": overrides["device"]}]),
-        Node(package="crossmap_ros", executable="speaker", name="speaker", output="screen",
-             parameters=[params_file, overrides]),
-    ]
-    return LaunchDescription([*arguments, *nodes])
+    arguments = [DeclareLaunchArgument(name, default_value=default, description=description)
+                 for name, (default, description) in ARGUMENTS.items()]
+    return LaunchDescription([*arguments, OpaqueFunction(function=_nodes)])

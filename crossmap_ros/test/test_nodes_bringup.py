@@ -47,6 +47,6 @@ def test_sigterm_while_nodes_start_is_a_clean_shutdown(nodes, tiny_world, tmp_pa
     cmt = write_checkpoint(tmp_path / "walk")
     write_speaker_checkpoint(cmt)
     process = nodes.start("bringup", {"world": str(tiny_world), "checkpoint": str(cmt)}, params_file=CONFIG)
-    assert wait_until(lambda: "[map_server]: world" in process.log_text() or not process.running, 60)
+    assert wait_until(lambda: "[topo_map_server]: world" in process.log_text() or not process.running, 60)
     assert process.stop() == 0, process.log_text()
     assert "Traceback" not in process.log_text()

@@ -44,7 +44,7 @@ class _SmokeServers(Node):
     def _edges(self, request: GetAdjacentEdges.Request, response: GetAdjacentEdges.Response):
         response.success = True
         response.node_id = request.node_id or "a"
-        edge = Edge(source_id=response.node_id, target_id="b", heading=1.5, elevation=0.1, distance=2.0)
+        edge = Edge(source_id=response.node_id, target_id="b", yaw=1.5, elevation=0.1, distance=2.0)
         edge.target_position.x = 2.0
         response.edges = [edge]
         return response
@@ -153,7 +153,7 @@ def test_get_adjacent_edges_round_trip(client: _Client) -> None:
                      GetAdjacentEdges.Request(node_id="start"))
     assert response.success and response.node_id == "start"
     (edge,) = response.edges
-    assert (edge.source_id, edge.target_id, edge.heading, edge.distance) == ("start", "b", 1.5, 2.0)
+    assert (edge.source_id, edge.target_id, edge.yaw, edge.distance) == ("start", "b", 1.5, 2.0)
     assert edge.target_position.x == 2.0
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import threading
+import uuid
 
 import numpy as np
 import pytest
@@ -86,7 +87,8 @@ def test_action_feedback_result_and_arrival(at_start, client) -> None:
 def test_stop_ends_with_success(nodes, tiny_world, checkpoints, at_start) -> None:
     from crossmap_ros.nodes.client import CrossMapClient
 
-    topics = {"instruction_topic": "/stopper/nav_instruction", "waypoint_topic": "/stopper/next_waypoint"}
+    # Its own namespace, but the shared map server's panoramas and edges (absolute names).
+    topics = {"panorama_topic": "/panorama", "edges_service": "/topo_map_server/get_adjacent_edges"}
     nodes.start("navigator", {"checkpoint": str(checkpoints["stop"]), **topics}, namespace="/stopper")
     with CrossMapClient("stop_client", navigator="/stopper/navigator") as stopper:
         result = stopper.follow("stay here", timeout_s=60)
@@ -98,7 +100,7 @@ def test_topic_instruction_drives_and_publishes_the_path(at_start, client) -> No
     client.publish_instruction("  go to the room on the right  ")
     assert client.wait_for(lambda: len(client.paths) > before, timeout_s=20)
     last = client.paths[-1]
-    assert last.goal_id.startswith("topic-") and last.instruction == "go to the room on the right"
+    assert str(uuid.UUID(last.goal_id)) == last.goal_id and last.instruction == "go to the room on the right"
     assert len(last.path) == 5 and last.reason == Result.REASON_STEP_LIMIT  # max_steps parameter: 4
     _check_path(last.path)
     assert client.adjacent_edges("").node_id == last.path[-1]
@@ -187,7 +189,7 @@ def test_checkpoint_missing_or_mismatching(nodes, tiny_world, checkpoints, tmp_p
         "wide": (str(checkpoints["wide"]), "feature_dim 16 does not match the policy's view_dim 32"),
     }
     for name, (path, expected) in cases.items():
-        topics = {"instruction_topic": f"/{name}/nav_instruction", "waypoint_topic": f"/{name}/next_waypoint",
+        topics = {"panorama_topic": "/panorama", "edges_service": "/topo_map_server/get_adjacent_edges",
                   "arrival_timeout_s": 1.0}
         process = nodes.start("navigator", {"checkpoint": path, **topics}, namespace=f"/{name}")
         with CrossMapClient(f"{name}_client", navigator=f"/{name}/navigator") as other:

@@ -62,9 +62,8 @@ def test_missing_speaker_checkpoint(stack, nodes, tiny_world, client, tmp_path) 
     from crossmap_ros.nodes.client import CrossMapClient
 
     lone = write_checkpoint(tmp_path / "lone")  # a CMT without speaker/
-    process = nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(lone),
-                                      "service_name": "/lone/describe_path"}, namespace="/lone")
-    with CrossMapClient("lone_client", describe_service="/lone/describe_path") as other:
+    process = nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(lone)}, namespace="/lone")
+    with CrossMapClient("lone_client", namespace="/lone") as other:
         response = other.describe_path(["a", "b"], timeout_s=60)
     assert not response.success and "cannot load speaker" in response.message
     assert process.running

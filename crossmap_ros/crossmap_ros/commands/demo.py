@@ -207,14 +207,16 @@ def _dead_nodes(processes: Sequence[Any]) -> str:
 
 
 def _run_episode(client: Any, world: Any, episode: Any, number: int) -> dict[str, Any]:
+    from crossmap_ros.nodes.common import ros_yaw
+
     instruction = episode.instructions[0]
     graph = world.graphs[episode.scan]
     print(f"\n[demo] episode {number}: {episode.scan}, path_id {episode.path_id}, "
           f"{len(episode.path) - 1} reference moves, {episode.distance:.1f} m")
     print(f"  instruction: {instruction}")
-    reset = client.reset_robot(episode.path[0], episode.scan, episode.heading)
+    reset = client.reset_robot(episode.path[0], episode.scan, ros_yaw(episode.heading))
     if not reset.success:
-        raise DemoError(f"map_server could not place the robot: {reset.message}")
+        raise DemoError(f"topo_map_server could not place the robot: {reset.message}")
 
     def show(feedback: Any) -> None:
         chosen = feedback.next_node_id or "STOP"

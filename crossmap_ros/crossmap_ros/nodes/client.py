@@ -40,15 +40,15 @@ class ServerUnavailable(TimeoutError):
 
 
 class CrossMapClient:
-    """Talk to map_server, navigator and speaker."""
+    """Talk to topo_map_server, navigator and speaker (relative names resolve in `namespace`)."""
 
-    def __init__(self, name: str = "crossmap_client", map_server: str = "/map_server",
-                 navigator: str = "/navigator", describe_service: str = "/describe_path",
-                 panorama_topic: str = "/panorama", waypoint_topic: str = "/next_waypoint",
-                 instruction_topic: str = "/nav_instruction") -> None:
+    def __init__(self, name: str = "crossmap_client", map_server: str = "topo_map_server",
+                 navigator: str = "navigator", describe_service: str = "describe_path",
+                 panorama_topic: str = "panorama", waypoint_topic: str = "next_waypoint",
+                 instruction_topic: str = "nav_instruction", namespace: str = "") -> None:
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
-        self.node = rclpy.create_node(name, context=self._context)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self._context)
         self._edges = self.node.create_client(GetAdjacentEdges, f"{map_server}/get_adjacent_edges",
                                               qos_profile=SERVICE_QOS)
         self._reset = self.node.create_client(ResetRobot, f"{map_server}/reset", qos_profile=SERVICE_QOS)
@@ -63,11 +63,11 @@ class CrossMapClient:
         self.waypoints: list[Waypoint] = []
         self.paths: list[NavigatedPath] = []
         self.diagnostics: list[DiagnosticStatus] = []
-        self._navigator_name = navigator
+        self._navigator_name = self.node.resolve_topic_name(navigator)
         self.node.create_subscription(Panorama, panorama_topic, self._keep(self.panoramas), PANORAMA_QOS)
         self.node.create_subscription(Waypoint, waypoint_topic, self._keep(self.waypoints), COMMAND_QOS)
         self.node.create_subscription(NavigatedPath, f"{navigator}/path", self._keep(self.paths), LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
@@ -88,10 +88,10 @@ class CrossMapClient:
             if not wait(max(0.0, deadline - time.monotonic())):
                 raise ServerUnavailable(f"{what} not available after {timeout_s:.0f} s")
 
-    def reset_robot(self, node_id: str = "", scan: str = "", heading: float = 0.0,
+    def reset_robot(self, node_id: str = "", scan: str = "", yaw: float = 0.0,
                     timeout_s: float = 10.0) -> ResetRobot.Response:
-        """Teleport the simulated robot (map_server) to `scan`/`node_id`."""
-        return self._call(self._reset, ResetRobot.Request(scan=scan, node_id=node_id, heading=heading), timeout_s)
+        """Teleport the simulated robot (topo_map_server) to `scan`/`node_id`, facing `yaw` (REP 103)."""
+        return self._call(self._reset, ResetRobot.Request(scan=scan, node_id=node_id, yaw=yaw), timeout_s)
 
     def adjacent_edges(self, node_id: str = "", timeout_s: float = 10.0) -> GetAdjacentEdges.Response:
         """Edges leaving `node_id` (empty: the robot's node)."""

@@ -1,4 +1,4 @@
-"""What the three nodes share: QoS per stream, typed parameter declaration, and `main` plumbing.
+"""What the nodes share: QoS per stream, parameters, the one heading conversion, `main` plumbing.
 
 QoS choices (one place, so publishers and subscribers cannot disagree):
 - commands (instructions, waypoints): reliable, keep-last 10, volatile; a lost command is a bug.
@@ -14,17 +14,20 @@ QoS choices (one place, so publishers and subscribers cannot disagree):
 
 from __future__ import annotations
 
+import math
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
-from typing import TypeVar
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
@@ -57,13 +60,73 @@ MAP_FRAME = "map"
 P = TypeVar("P", str, int, float, bool)
 
 
-def declare(node: Node, name: str, default: P, description: str) -> P:
-    """Declare a parameter with a description and return its value, typed like `default`."""
-    node.declare_parameter(name, default, ParameterDescriptor(description=description))
-    value = node.get_parameter(name).value
-    if isinstance(default, float) and isinstance(value, int):
-        return float(value)  # type: ignore[return-value]
-    return value
+def declare(node: Node, name: str, default: P, description: str, *, read_only: bool = False,
+            limits: tuple[float, float] | None = None) -> P:
+    """Declare a parameter and return its value: the default lives here and only here.
+
+    `read_only` for what a node reads once at start (so `ros2 param set` is refused instead of
+    silently ignored); `limits` become the descriptor's range, which rclpy checks on every set,
+    start-up overrides included. A bad override is a StartupError naming the parameter.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if limits is not None and isinstance(default, float):
+        descriptor.floating_point_range = [FloatingPointRange(from_value=limits[0], to_value=limits[1])]
+    elif limits is not None and isinstance(default, int) and not isinstance(default, bool):
+        descriptor.integer_range = [IntegerRange(from_value=int(limits[0]), to_value=int(limits[1]), step=1)]
+    try:
+        node.declare_parameter(name, default, descriptor)
+    except ParameterException as error:
+        raise StartupError(f"{node.get_name()}: parameter {name!r}: {error}") from None
+    return node.get_parameter(name).value
+
+
+def follow_parameters(node: Node, setters: Mapping[str, Callable[[Any], None]]) -> None:
+    """Apply run-time changes of these parameters once rclpy has accepted them (range, type).
+
+    Every other declared parameter must be read-only, so a set either takes effect or is refused.
+    """
+    def apply(parameters: list[Parameter]) -> None:
+        for parameter in parameters:
+            setter = setters.get(parameter.name)
+            if setter is not None:
+                setter(parameter.value)
+                node.get_logger().info(f"parameter {parameter.name} = {parameter.value!r}")
+
+    node.add_post_set_parameters_callback(apply)
+
+
+def ros_yaw(r2r_heading: float) -> float:
+    """REP 103 yaw (counter-clockwise from +x, in (-pi, pi]) of an R2R heading (clockwise from +y).
+
+    The core (world, model, train) keeps R2R's convention; every ROS interface speaks yaw, and
+    this pair of functions is the only place the two meet.
+    """
+    yaw = math.remainder(math.pi / 2.0 - r2r_heading, 2.0 * math.pi)
+    return math.pi if yaw == -math.pi else yaw
+
+
+def r2r_heading(yaw: float) -> float:
+    """R2R heading (clockwise from +y, in [0, 2 pi)) of a REP 103 yaw; the inverse of `ros_yaw`."""
+    return (math.pi / 2.0 - yaw) % (2.0 * math.pi)
+
+
+def device_problem(device: str) -> str:
+    """Why torch cannot run on `device` ("" when it can): checked before any model is loaded."""
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, ValueError) as error:
+        return f"device {device!r} is not a torch device: {error}"
+    if parsed.type == "cpu":
+        return ""
+    if parsed.type != "cuda":
+        return f"device {device!r}: only cpu and cuda[:N] are supported"
+    if not torch.cuda.is_available():
+        return f"device {device!r} is not available: this torch ({torch.__version__}) sees no CUDA GPU"
+    if parsed.index is not None and parsed.index >= torch.cuda.device_count():
+        return f"device {device!r} is not available: {torch.cuda.device_count()} CUDA device(s)"
+    return ""
 
 
 def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | None = None) -> int:

@@ -1,4 +1,5 @@
-"""Start node processes without ros2 launch (not installable here): for the demo, bench and tests.
+"""Start node processes without ros2 launch (not on PyPI): for the demo, bench and tests; and the
+checks that launch/crossmap.launch.py runs before it starts any node.
 
 Each node runs as `python -m crossmap_ros.nodes.<name> --ros-args ...` in its own process group,
 so stopping it (SIGTERM to the group, SIGKILL after a grace period) also stops anything it spawned
@@ -38,18 +39,34 @@ def ros_args(params_files: Sequence[str | Path] = (), log_level: str | None = No
 
 
 def write_overrides(path: str | Path, params: Mapping[str, ParamValue]) -> Path:
-    """A parameter file giving `params` to each of our nodes, whatever its namespace.
+    """A parameter file giving `params` to every node (`/**`), as `-p` would, typed by YAML.
 
-    Not `-p name:=value`: rcl gives those to `/**`, and a node's own section in a parameter file
-    takes precedence over `/**`, so `-p` could not override the shipped config/crossmap.yaml.
+    Passed after the other files, it overrides them as `-p` does: the shipped config has `/**` only.
     Parameters a node does not declare are ignored by it, so one file serves every node.
     """
     import yaml
 
-    sections = {f"/**/{node}": {"ros__parameters": dict(params)} for node in NODE_NAMES if node != "bringup"}
     path = Path(path)
-    path.write_text(yaml.safe_dump(sections, sort_keys=False))
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": dict(params)}}, sort_keys=False))
     return path
+
+
+def launch_problems(world: str, checkpoint: str) -> list[str]:
+    """Why a launch with this world and CMT checkpoint cannot work (empty when it can).
+
+    Checked before any node starts, so a wrong path fails the whole launch with its reason
+    instead of leaving some nodes running.
+    """
+    problems = []
+    if not world:
+        problems.append("world:=DIR is required (a world directory, e.g. from `crossmap world make`)")
+    elif not (Path(world).expanduser() / "world.json").is_file():
+        problems.append(f"world {world!r} is not a world directory (no world.json)")
+    if not checkpoint:
+        problems.append("checkpoint:=DIR is required (a CMT checkpoint directory)")
+    elif not (Path(checkpoint).expanduser() / "config.json").is_file():
+        problems.append(f"checkpoint {checkpoint!r} is not a checkpoint directory (no config.json)")
+    return problems
 
 
 class NodeProcess:

@@ -1,8 +1,11 @@
-"""map_server: a simulated robot on a topological map (any world directory: procedural or Matterport).
+"""topo_map_server: a simulated robot on a topological map (any world directory: procedural or Matterport).
 
 It stands in for the robot's localisation and motion: it knows which node the robot is at, serves
 the edges leaving a node, publishes the panorama of the robot's node on arrival (and on start and
-reset), and drives the robot along an edge when a waypoint names an adjacent node.
+reset), and drives the robot along an edge when a waypoint names an adjacent node. The node is
+named topo_map_server (console script `map_server`) so that it never clashes with Nav2's
+occupancy-grid map_server. Headings are R2R's (clockwise from +y) inside and REP 103 yaw on
+every interface.
 
 All callbacks share the node's default (mutually exclusive) callback group, so the robot state is
 only ever touched by one thread at a time.
@@ -19,7 +22,8 @@ from pathlib import Path
 import numpy as np
 from crossmap_interfaces.msg import Edge, Panorama, Waypoint
 from crossmap_interfaces.srv import GetAdjacentEdges, ResetRobot
-from geometry_msgs.msg import Point, PoseStamped
+from geometry_msgs.msg import Point, Pose, PoseStamped
+from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -32,6 +36,9 @@ from crossmap_ros.nodes.common import (
     SERVICE_QOS,
     StartupError,
     declare,
+    follow_parameters,
+    r2r_heading,
+    ros_yaw,
     spin_nodes,
 )
 from crossmap_ros.world.graph import NavGraph
@@ -56,21 +63,26 @@ class MapServer(Node):
     """Simulated topological map server: edges service, panorama on arrival, waypoint following."""
 
     def __init__(self) -> None:
-        super().__init__("map_server")
-        world_dir = declare(self, "world", "", "World directory (world.json, connectivity/, features/).")
-        scan = declare(self, "scan", "", "Scan (house) to start in; empty: the world's first scan.")
-        start = declare(self, "start_node", "", "Node the robot starts at; empty: the scan's first node.")
-        heading = declare(self, "start_heading", 0.0, "Robot heading at start [rad], clockwise from +y.")
-        self._speed = declare(
-            self, "speed_mps", 0.0, "Simulated driving speed [m/s]; 0 arrives instantly."
-        )
-        panorama_topic = declare(self, "panorama_topic", "/panorama", "Panorama output topic.")
-        waypoint_topic = declare(self, "waypoint_topic", "/next_waypoint", "Waypoint input topic.")
+        super().__init__("topo_map_server")
+        world_dir = declare(self, "world", "", "World directory (world.json, connectivity/, features/).",
+                            read_only=True)
+        scan = declare(self, "scan", "", "Scan (house) to start in; empty: the world's first scan.",
+                       read_only=True)
+        start = declare(self, "start_node", "", "Node the robot starts at; empty: the scan's first node.",
+                        read_only=True)
+        yaw = declare(self, "start_yaw", 0.0, "Robot yaw at start [rad], REP 103 (counter-clockwise from +x).",
+                      read_only=True, limits=(-2.0 * math.pi, 2.0 * math.pi))
+        self._speed = declare(self, "speed_mps", 0.0, "Simulated driving speed [m/s]; 0 arrives instantly.",
+                              limits=(0.0, 100.0))
+        panorama_topic = declare(self, "panorama_topic", "panorama", "Panorama output topic.", read_only=True)
+        waypoint_topic = declare(self, "waypoint_topic", "next_waypoint", "Waypoint input topic.", read_only=True)
+        follow_parameters(self, {"speed_mps": self._set_speed})
         self._world = self._load_world(world_dir)
 
         self._pano_pub = self.create_publisher(Panorama, panorama_topic, PANORAMA_QOS)
         self._pose_pub = self.create_publisher(PoseStamped, "~/pose", LATCHED_QOS)
         self._map_pub = self.create_publisher(MarkerArray, "~/map_markers", LATCHED_QOS)
+        self._path_pub = self.create_publisher(PathMsg, "~/driven_path", LATCHED_QOS)
         self.create_subscription(Waypoint, waypoint_topic, self._on_waypoint, COMMAND_QOS)
         self.create_service(GetAdjacentEdges, "~/get_adjacent_edges", self._on_get_edges, qos_profile=SERVICE_QOS)
         self.create_service(ResetRobot, "~/reset", self._on_reset, qos_profile=SERVICE_QOS)
@@ -80,13 +92,19 @@ class MapServer(Node):
         self._node_id = ""
         self._heading = 0.0
         self._motion: _Motion | None = None
-        ok, message = self._place(scan or next(iter(self._world.graphs)), start, heading)
+        self._driven = PathMsg()
+        self._driven_goal = ""
+        ok, message = self._place(scan or next(iter(self._world.graphs)), start, r2r_heading(yaw))
         if not ok:
             raise StartupError(f"map_server: {message}")
         self.get_logger().info(
             f"world {world_dir}: {len(self._world.graphs)} scans, features F={self._world.feature_dim}; "
             f"robot at {self._graph.scan}/{self._node_id}, speed {self._speed} m/s"
         )
+
+    def _set_speed(self, speed: float) -> None:
+        """A new speed applies from the next waypoint on (an edge being driven keeps its duration)."""
+        self._speed = speed
 
     # -- setup -------------------------------------------------------------------------------------
     @staticmethod
@@ -119,6 +137,7 @@ class MapServer(Node):
         self._motion = None
         if scan_changed:
             self._map_pub.publish(self._markers())
+        self._restart_driven_path("")
         self._publish_pose(self._graph.position(node_id), self._heading)
         self._publish_panorama()
         return True, ""
@@ -135,11 +154,12 @@ class MapServer(Node):
             return response
         response.success = True
         response.node_id = node_id
+        response.position = _point(self._graph.position(node_id))
         response.edges = [self._edge(node_id, target) for target in self._graph.neighbors(node_id)]
         return response
 
     def _on_reset(self, request: ResetRobot.Request, response: ResetRobot.Response) -> ResetRobot.Response:
-        ok, message = self._place(request.scan or self._graph.scan, request.node_id, request.heading)
+        ok, message = self._place(request.scan or self._graph.scan, request.node_id, r2r_heading(request.yaw))
         response.success, response.message = ok, message
         response.scan, response.node_id = self._graph.scan, self._node_id
         if ok:
@@ -154,6 +174,8 @@ class MapServer(Node):
             self.get_logger().warning(f"waypoint {msg.node_id!r} (goal {msg.goal_id!r}) rejected: {reason}")
             return
         heading, _elevation, distance = self._graph.relative(self._node_id, msg.node_id)
+        if msg.goal_id != self._driven_goal:
+            self._restart_driven_path(msg.goal_id)
         if self._speed <= 0.0:
             self._arrive(msg.node_id, heading)
             return
@@ -186,7 +208,18 @@ class MapServer(Node):
         self._motion = None
         self._node_id, self._heading = node_id, heading
         self._publish_pose(self._graph.position(node_id), heading)
+        self._driven.poses.append(self._pose(self._graph.position(node_id), heading))
+        self._path_pub.publish(self._driven)
         self._publish_panorama()
+
+    def _restart_driven_path(self, goal_id: str) -> None:
+        """The driven path (for RViz) restarts at the robot's node on reset and with each new goal."""
+        self._driven_goal = goal_id
+        self._driven = PathMsg()
+        self._driven.header.stamp = self.get_clock().now().to_msg()
+        self._driven.header.frame_id = MAP_FRAME
+        self._driven.poses = [self._pose(self._graph.position(self._node_id), self._heading)]
+        self._path_pub.publish(self._driven)
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -194,13 +227,13 @@ class MapServer(Node):
     def _edge(self, source: str, target: str) -> Edge:
         heading, elevation, distance = self._graph.relative(source, target)
         return Edge(
-            source_id=source, target_id=target, heading=heading, elevation=elevation,
+            source_id=source, target_id=target, yaw=ros_yaw(heading), elevation=elevation,
             distance=distance, target_position=_point(self._graph.position(target)),
         )
 
     def _publish_panorama(self) -> None:
         features = self._world.features.get(self._graph.scan, self._node_id)
-        msg = Panorama(node_id=self._node_id, robot_heading=self._heading,
+        msg = Panorama(node_id=self._node_id, robot_yaw=ros_yaw(self._heading),
                        num_views=features.shape[0], feature_dim=features.shape[1])
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = MAP_FRAME
@@ -208,14 +241,15 @@ class MapServer(Node):
         self._pano_pub.publish(msg)
 
     def _publish_pose(self, position: np.ndarray, heading: float) -> None:
-        msg = PoseStamped()
+        self._pose_pub.publish(self._pose(position, heading))
+
+    def _pose(self, position: np.ndarray, heading: float) -> PoseStamped:
+        msg = PoseStamped(pose=Pose(position=_point(position)))
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = MAP_FRAME
-        msg.pose.position = _point(position)
-        # R2R heading is clockwise from +y; ROS yaw is counter-clockwise from +x.
-        yaw = math.pi / 2.0 - heading
+        yaw = ros_yaw(heading)
         msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
-        self._pose_pub.publish(msg)
+        return msg
 
     def _markers(self) -> MarkerArray:
         """The scan's nodes (spheres) and edges (lines), replacing whatever was shown before."""
@@ -239,7 +273,7 @@ def _point(xyz: Sequence[float] | np.ndarray) -> Point:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script `map_server`."""
+    """Console scripts `map_server` and `topo_map_server`."""
     return spin_nodes([MapServer], args)
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+import uuid
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,11 +29,13 @@ from crossmap_interfaces.action import FollowInstruction
 from crossmap_interfaces.msg import Edge, NavigatedPath, Panorama, Waypoint
 from crossmap_interfaces.srv import GetAdjacentEdges
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from std_msgs.msg import String
+from visualization_msgs.msg import Marker
 
 from crossmap_ros.nodes.common import (
     ACTION_QOS,
@@ -42,9 +45,15 @@ from crossmap_ros.nodes.common import (
     MAP_FRAME,
     PANORAMA_QOS,
     SERVICE_QOS,
+    StartupError,
     declare,
+    device_problem,
+    follow_parameters,
+    r2r_heading,
+    ros_yaw,
     spin_nodes,
 )
+from crossmap_ros.nodes.rviz import instruction_marker
 
 Result = FollowInstruction.Result
 NUM_VIEWS = 36
@@ -98,17 +107,29 @@ class Navigator(Node):
 
     def __init__(self) -> None:
         super().__init__("navigator")
-        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (config.json + model.safetensors).")
-        self._device = declare(self, "device", "cpu", "Torch device for the policy: cpu, cuda, cuda:1, ...")
-        threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).")
-        self._max_steps = declare(self, "max_steps", 15, "Step limit per instruction when a goal gives 0.")
-        self._service_timeout = declare(self, "service_timeout_s", 3.0, "Wait for the edges service (and its answer) [s].")
-        self._arrival_timeout = declare(self, "arrival_timeout_s", 10.0, "Wait for the panorama of a waypoint's node [s].")
-        edges_service = declare(self, "edges_service", "/map_server/get_adjacent_edges", "GetAdjacentEdges service of the map server.")
-        panorama_topic = declare(self, "panorama_topic", "/panorama", "Panorama input topic.")
-        waypoint_topic = declare(self, "waypoint_topic", "/next_waypoint", "Waypoint output topic.")
-        instruction_topic = declare(self, "instruction_topic", "/nav_instruction", "Instruction input topic (std_msgs/String).")
-        diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of /diagnostics messages [s].")
+        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (config.json + model.safetensors).",
+                                   read_only=True)
+        self._device = declare(self, "device", "cpu", "Torch device for the policy: cpu, cuda, cuda:1, ...",
+                               read_only=True)
+        threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).",
+                          read_only=True, limits=(0, 256))
+        self._max_steps = declare(self, "max_steps", 15, "Step limit per instruction when a goal gives 0.",
+                                  limits=(1, 1000))
+        self._service_timeout = declare(self, "service_timeout_s", 3.0, "Wait for the edges service (and its answer) [s].",
+                                        limits=(0.01, 3600.0))
+        self._arrival_timeout = declare(self, "arrival_timeout_s", 10.0, "Wait for the panorama of a waypoint's node [s].",
+                                        limits=(0.01, 3600.0))
+        edges_service = declare(self, "edges_service", "topo_map_server/get_adjacent_edges",
+                                "GetAdjacentEdges service of the map server.", read_only=True)
+        panorama_topic = declare(self, "panorama_topic", "panorama", "Panorama input topic.", read_only=True)
+        waypoint_topic = declare(self, "waypoint_topic", "next_waypoint", "Waypoint output topic.", read_only=True)
+        instruction_topic = declare(self, "instruction_topic", "nav_instruction",
+                                    "Instruction input topic (std_msgs/String).", read_only=True)
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of diagnostics messages [s].",
+                              limits=(0.01, 3600.0))
+        problem = device_problem(self._device)
+        if problem:
+            raise StartupError(f"navigator: {problem}")
 
         self._policy, self._policy_error = self._load_policy(threads)
         self._view_dim = self._policy.config.view_dim if self._policy is not None else None
@@ -117,7 +138,8 @@ class Navigator(Node):
         self._edges = self.create_client(GetAdjacentEdges, edges_service, callback_group=group)
         self._waypoint_pub = self.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
         self._path_pub = self.create_publisher(NavigatedPath, "~/path", LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", DIAGNOSTICS_QOS)
+        self._marker_pub = self.create_publisher(Marker, "~/instruction_marker", LATCHED_QOS)
         self.create_subscription(Panorama, panorama_topic, self._on_panorama, PANORAMA_QOS, callback_group=group)
         self.create_subscription(String, instruction_topic, self._on_instruction, COMMAND_QOS, callback_group=group)
         self._action = ActionServer(
@@ -125,14 +147,20 @@ class Navigator(Node):
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
             callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, **ACTION_QOS,
         )
-        self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
+        self._diag_timer = self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
+        follow_parameters(self, {
+            "max_steps": lambda value: setattr(self, "_max_steps", value),
+            "service_timeout_s": lambda value: setattr(self, "_service_timeout", value),
+            "arrival_timeout_s": lambda value: setattr(self, "_arrival_timeout", value),
+            "diagnostics_period_s": lambda value: setattr(self._diag_timer, "timer_period_ns", value * 1e9),
+        })
+        self._robot_position = Point()  # of the robot's node, from the last edges answer
 
         self._lock = threading.Condition()
         self._pano = _PanoramaState()
         self._pending: _Run | None = None
         self._active: _Run | None = None
         self._last_outcome = "none yet"
-        self._topic_runs = 0
         self._closing = False
         self._worker = threading.Thread(target=self._work, name="navigator-runs", daemon=True)
         self._worker.start()
@@ -169,7 +197,7 @@ class Navigator(Node):
                 self.get_logger().error(self._pano.rejection)
                 return
             features = np.asarray(msg.features, dtype=np.float32).reshape(NUM_VIEWS, msg.feature_dim)
-            self._pano = _PanoramaState(self._pano.count + 1, msg.node_id, msg.robot_heading, features)
+            self._pano = _PanoramaState(self._pano.count + 1, msg.node_id, r2r_heading(msg.robot_yaw), features)
             self._lock.notify_all()
 
     def _panorama_problem(self, msg: Panorama) -> str:
@@ -182,8 +210,8 @@ class Navigator(Node):
                     f"= {msg.num_views} x {msg.feature_dim}")
         if self._view_dim is not None and msg.feature_dim != self._view_dim:
             return f"feature_dim {msg.feature_dim} does not match the policy's view_dim {self._view_dim}"
-        if not math.isfinite(msg.robot_heading):
-            return f"robot_heading is {msg.robot_heading}"
+        if not math.isfinite(msg.robot_yaw):
+            return f"robot_yaw is {msg.robot_yaw}"
         if not np.isfinite(np.asarray(msg.features, dtype=np.float32)).all():
             return "features contain NaN or inf"
         return ""
@@ -193,10 +221,7 @@ class Navigator(Node):
         if problem:
             self.get_logger().error(f"/nav_instruction ignored: {problem}")
             return
-        with self._lock:
-            self._topic_runs += 1
-            goal_id = f"topic-{self._topic_runs}"
-        self._submit(_Run(goal_id, msg.data.strip(), self._max_steps))
+        self._submit(_Run(str(uuid.uuid4()), msg.data.strip(), self._max_steps))
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
         problem = _instruction_problem(goal.instruction)
@@ -208,7 +233,7 @@ class Navigator(Node):
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
         """Queue the goal as a run and block this executor thread until the worker has ended it."""
         request = goal_handle.request
-        run = _Run(bytes(goal_handle.goal_id.uuid).hex()[:8], request.instruction.strip(),
+        run = _Run(str(uuid.UUID(bytes=bytes(goal_handle.goal_id.uuid))), request.instruction.strip(),
                    int(request.max_steps) or self._max_steps, goal_handle)
         self._submit(run)
         run.done.wait()  # set by _finish, which close() guarantees for every run
@@ -275,7 +300,7 @@ class Navigator(Node):
             if step > 0:
                 _node, edges = self._adjacent_edges(pano.node_id)
             decision = self._policy.step(pano.features, pano.heading, [
-                CandidateEdge(e.target_id, e.heading, e.elevation, e.distance) for e in edges])
+                CandidateEdge(e.target_id, r2r_heading(e.yaw), e.elevation, e.distance) for e in edges])
             probability = decision.probabilities.get(decision.target_id or "STOP", 1.0)
             self._feedback(run, step + 1, pano.node_id, decision.target_id or "", probability,
                            decision.probabilities.get("STOP", 1.0))
@@ -339,6 +364,7 @@ class Navigator(Node):
         response = future.result()
         if not response.success:
             raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
+        self._robot_position = response.position
         return response.node_id, list(response.edges)
 
     # -- outputs -----------------------------------------------------------------------------------
@@ -350,6 +376,8 @@ class Navigator(Node):
 
     def _feedback(self, run: _Run, step: int, current: str, nxt: str, probability: float, stop: float) -> None:
         self.get_logger().info(f"[{run.goal_id}] step {step}: at {current} -> {nxt or 'STOP'} (p={probability:.2f})")
+        self._marker_pub.publish(instruction_marker(run.instruction, self._robot_position,
+                                                    self.get_clock().now().to_msg()))
         if run.goal_handle is not None:
             run.goal_handle.publish_feedback(FollowInstruction.Feedback(
                 step=step, current_node_id=current, next_node_id=nxt,
@@ -377,7 +405,7 @@ class Navigator(Node):
         """Path (latched), log line and diagnostics of a run that just ended."""
         if run.path:
             msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
-                                start_heading=run.start_heading, reason=reason, success=result.success)
+                                start_yaw=ros_yaw(run.start_heading), reason=reason, success=result.success)
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = MAP_FRAME
             self._path_pub.publish(msg)

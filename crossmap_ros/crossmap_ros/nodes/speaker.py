@@ -1,7 +1,7 @@
 """speaker: /describe_path turns a path of node ids into an instruction with the CrossMap Speaker (CMS).
 
 An empty request describes the navigator's last path, which the speaker keeps from the latched
-`/navigator/path` topic (so it also knows the robot's heading at the start of that path). The scan
+`navigator/path` topic (so it also knows the robot's heading at the start of that path). The scan
 is the one that holds every node of the path; the world is loaded once at start.
 """
 
@@ -14,7 +14,16 @@ from crossmap_interfaces.msg import NavigatedPath
 from crossmap_interfaces.srv import DescribePath
 from rclpy.node import Node
 
-from crossmap_ros.nodes.common import LATCHED_QOS, SERVICE_QOS, StartupError, declare, spin_nodes
+from crossmap_ros.nodes.common import (
+    LATCHED_QOS,
+    SERVICE_QOS,
+    StartupError,
+    declare,
+    device_problem,
+    follow_parameters,
+    r2r_heading,
+    spin_nodes,
+)
 from crossmap_ros.world.world import World
 
 
@@ -23,14 +32,22 @@ class Speaker(Node):
 
     def __init__(self) -> None:
         super().__init__("speaker")
-        world_dir = declare(self, "world", "", "World directory whose node ids paths use.")
-        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (the speaker reads its o_a).")
-        speaker_dir = declare(self, "speaker_checkpoint", "", "CMS checkpoint directory; empty: <checkpoint>/speaker.")
-        device = declare(self, "device", "cpu", "Torch device for the speaker: cpu, cuda, ...")
-        threads = declare(self, "torch_threads", 1, "Torch CPU threads (0: torch's default).")
-        self._beam = declare(self, "beam_size", 3, "Beam size of instruction decoding (1: greedy).")
-        path_topic = declare(self, "path_topic", "/navigator/path", "Latched last-path topic of the navigator.")
-        service = declare(self, "service_name", "/describe_path", "Name of the DescribePath service.")
+        world_dir = declare(self, "world", "", "World directory whose node ids paths use.", read_only=True)
+        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (the speaker reads its o_a).",
+                                   read_only=True)
+        speaker_dir = declare(self, "speaker_checkpoint", "", "CMS checkpoint directory; empty: <checkpoint>/speaker.",
+                              read_only=True)
+        device = declare(self, "device", "cpu", "Torch device for the speaker: cpu, cuda, ...", read_only=True)
+        threads = declare(self, "torch_threads", 1, "Torch CPU threads (0: torch's default).",
+                          read_only=True, limits=(0, 256))
+        self._beam = declare(self, "beam_size", 3, "Beam size of instruction decoding (1: greedy).", limits=(1, 16))
+        path_topic = declare(self, "path_topic", "navigator/path", "Latched last-path topic of the navigator.",
+                             read_only=True)
+        service = declare(self, "service_name", "describe_path", "Name of the DescribePath service.", read_only=True)
+        follow_parameters(self, {"beam_size": lambda value: setattr(self, "_beam", value)})
+        problem = device_problem(device)
+        if problem:
+            raise StartupError(f"speaker: {problem}")
         if not world_dir:
             raise StartupError("speaker: parameter 'world' (a world directory) is required")
         try:
@@ -71,7 +88,7 @@ class Speaker(Node):
         if not path:
             if self._last is None or not self._last.path:
                 return self._fail(response, path, "no path given and no navigated path yet")
-            path, heading = list(self._last.path), self._last.start_heading
+            path, heading = list(self._last.path), r2r_heading(self._last.start_yaw)
         response.path = path
         if self._describer is None:
             return self._fail(response, path, self._error)
