@@ -34,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, KeyError) as error:
+    except (ValueError, OSError, KeyError) as error:  # OSError: unreadable inputs, full disks ...
         print(f"crossmap {args.verb}: error: {error}", file=sys.stderr)
         return 2
 

@@ -79,3 +79,16 @@ def test_describe_checks_out_before_loading(tmp_path: Path, monkeypatch: pytest.
     assert main(["describe", "--checkpoint", str(tmp_path), "--world", str(tmp_path), "--all",
                  "--out", str(blocker / "spoken.json")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_unreadable_input_is_a_message_not_a_traceback(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "world.json").write_text("{}")
+
+    def denied(self: Path, *args: object, **kwargs: object) -> str:
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(self))
+
+    monkeypatch.setattr(Path, "read_text", denied)
+    assert main(["world", "stats", "--world", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "Permission denied" in err and "world.json" in err
