@@ -7,7 +7,7 @@ Accepted sources, read in exactly the layouts their releases use:
   shape (36, D), looked up by the graph's viewpoints (ids may contain underscores, so keys are
   never split);
 - our own HDF5 layout (world/features.py), read in blocks.
-The output (world/features.py, NPY) is written through a memory map, one viewpoint at a time, so a
+The output (world/features.py, NPY) is written one viewpoint at a time with plain writes, so a
 3 GB file is never held in memory, and stored as float16 by default (half the size; ResNet and ViT
 features lie far inside its range, and a value outside it is refused rather than turned to inf).
 Rows are put in the graph's order; every viewpoint of the graphs must have features.
@@ -15,6 +15,7 @@ Rows are put in the graph's order; every viewpoint of the graphs must have featu
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,16 +97,31 @@ def _text(value: bytes | str) -> str:
     return value.decode() if isinstance(value, bytes) else str(value)
 
 
+class _NpyRows:
+    """A (rows, 36, D) .npy file filled row by row at each row's offset with plain writes, so the
+    data goes through the page cache and never counts as the process's memory (a memmap would)."""
+
+    def __init__(self, path: Path, rows: int, dim: int, dtype: type[np.floating]) -> None:
+        layout = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=(rows, NUM_VIEWS, dim))
+        self.offset, self.row_bytes, self.dim, self.dtype = layout.offset, layout[0].nbytes, dim, dtype
+        del layout  # only its header and size were needed
+        self.handle = path.open("r+b")
+
+    def write(self, row: int, values: np.ndarray) -> None:
+        self.handle.seek(self.offset + row * self.row_bytes)
+        self.handle.write(np.ascontiguousarray(values, dtype=self.dtype).tobytes())
+
+
 def _write_store(items: Iterator[tuple[Key, np.ndarray]], keys: list[Key], out: Path,
                  dtype: str, source: Path) -> ImportSummary:
-    """Fill a memory-mapped (len(keys), 36, D) array row by row; renamed into place when complete.
+    """Write the (len(keys), 36, D) store row by row; renamed into place only when complete.
 
     Source rows of viewpoints the graphs do not have are skipped (and counted)."""
     row_of = {key: i for i, key in enumerate(keys)}
     filled = np.zeros(len(keys), dtype=bool)
     skipped = 0
-    with atomic_file(out) as tmp:
-        array = None
+    with atomic_file(out) as tmp, contextlib.ExitStack() as closing:
+        store: _NpyRows | None = None
         for (scan, vp), feats in items:
             if (scan, vp) not in row_of:
                 skipped += 1
@@ -114,11 +130,11 @@ def _write_store(items: Iterator[tuple[Key, np.ndarray]], keys: list[Key], out: 
             where = f"{source}: scan {scan} viewpoint {vp}"
             if arr.ndim != 2 or arr.shape[0] != NUM_VIEWS or arr.shape[1] == 0:
                 raise FeatureFormatError(f"{where}: features must have shape ({NUM_VIEWS}, D), got {arr.shape}")
-            if array is None:
-                array = np.lib.format.open_memmap(tmp, mode="w+", dtype=DTYPES[dtype],
-                                                  shape=(len(keys), NUM_VIEWS, arr.shape[1]))
-            if arr.shape[1] != array.shape[2]:
-                raise FeatureFormatError(f"{where}: feature dimension {arr.shape[1]} differs from earlier rows ({array.shape[2]})")
+            if store is None:
+                store = _NpyRows(tmp, len(keys), arr.shape[1], DTYPES[dtype])
+                closing.callback(store.handle.close)
+            if arr.shape[1] != store.dim:
+                raise FeatureFormatError(f"{where}: feature dimension {arr.shape[1]} differs from earlier rows ({store.dim})")
             row = row_of[(scan, vp)]
             if filled[row]:
                 raise FeatureFormatError(f"{where}: duplicate features")
@@ -127,9 +143,9 @@ def _write_store(items: Iterator[tuple[Key, np.ndarray]], keys: list[Key], out: 
             if not np.isfinite(stored).all():
                 reason = "NaN or inf" if not np.isfinite(arr).all() else f"values beyond the {dtype} range"
                 raise FeatureFormatError(f"{where}: features contain {reason}")
-            array[row] = stored
+            store.write(row, stored)
             filled[row] = True
-        if array is None:
+        if store is None:
             raise FeatureFormatError(f"{source}: no features for any viewpoint of the graphs")
         if not filled.all():
             missing = [keys[i] for i in np.flatnonzero(~filled)]
@@ -137,9 +153,7 @@ def _write_store(items: Iterator[tuple[Key, np.ndarray]], keys: list[Key], out: 
                 f"{source}: no features for {len(missing)} of {len(keys)} viewpoints of the graphs "
                 f"(first: scan {missing[0][0]} viewpoint {missing[0][1]})"
             )
-        array.flush()
-        dim = int(array.shape[2])
-        del array
+        closing.close()
         with atomic_file(npy_keys_path(out)) as keys_tmp:
             write_npy_keys(keys_tmp, keys)
-    return ImportSummary(len(keys), dim, dtype, skipped)
+    return ImportSummary(len(keys), store.dim, dtype, skipped)
