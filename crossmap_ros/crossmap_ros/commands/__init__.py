@@ -4,4 +4,4 @@ Each module exposes `register(subparsers)`, which adds its parser and sets `func
 taking the parsed namespace and returning an exit code.
 """
 
-VERBS: tuple[str, ...] = ("world", "train", "eval", "describe", "bench", "demo")
+VERBS: tuple[str, ...] = ("world", "train", "eval", "describe", "export_model", "bench", "demo")

@@ -1,12 +1,16 @@
 """`crossmap demo`: the whole stack end to end on the embedded world, with ROS 2 nodes as processes.
 
 1. the embedded procedural world is generated into the cache if absent;
-2. a demo CMT + CrossMap Speaker is trained by DBT into the cache if absent (time-boxed);
+2. the model is the shipped one (crossmap_ros/models/embedded, model/shipped.py); with --retrain
+   (or when no model is shipped) a demo CMT + CrossMap Speaker is trained by DBT into the cache
+   if absent (time-boxed);
 3. map_server, navigator and speaker start as three separate processes;
-4. three val_unseen instructions are sent through the FollowInstruction action: each step, the
-   outcome (success = final node within 3 m of the goal, NE) and the speaker's description of the
-   driven path beside the original instruction are printed;
-5. the trajectories are drawn to a PNG. Later runs reuse the cache.
+4. N val_unseen instructions (default 5, picked by PICK_RULE) are sent through the
+   FollowInstruction action: each step, the outcome (success = final node within 3 m of the goal,
+   NE) and the speaker's description of the driven path beside the original instruction are
+   printed, then one overall line;
+5. the trajectories are drawn over the house plans (rooms, walls, doors) to a PNG. Later runs
+   reuse the cache.
 
 The cache is `artifacts/demo/` in a source checkout (git-ignored), else ~/.cache/crossmap_ros/demo.
 """
@@ -23,7 +27,8 @@ from pathlib import Path
 from typing import Any
 
 SUCCESS_RADIUS_M = 3.0
-DEMO_EPISODES = 3
+DEMO_EPISODES = 5
+PICK_RULE = "the first instruction of the first val_unseen episode of each house, houses in file order"
 
 
 class DemoError(RuntimeError):
@@ -31,13 +36,15 @@ class DemoError(RuntimeError):
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("demo", help="train (once) and run the ROS 2 stack on three instructions",
+    parser = subparsers.add_parser("demo", help="run the ROS 2 stack with the shipped model on val_unseen instructions",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--cache", type=Path, default=None, help="cache folder (world, model)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default CACHE/output)")
     parser.add_argument("--episodes", type=int, default=DEMO_EPISODES, help="val_unseen instructions to run")
+    parser.add_argument("--retrain", action="store_true",
+                        help="use a demo model trained by DBT into the cache (once) instead of the shipped one")
     parser.add_argument("--train-minutes", type=float, default=8.0,
-                        help="time box of the demo model's training loop (first run only)")
+                        help="with --retrain: time box of the demo model's training loop (first run only)")
     parser.add_argument("--device", default="cpu", help="torch device of the nodes and the training")
     parser.set_defaults(func=run)
 
@@ -66,19 +73,43 @@ def _run(args: argparse.Namespace) -> int:
     out = (args.out or cache / "output").expanduser().resolve()
     out.mkdir(parents=True, exist_ok=True)
     world_dir = _ensure_world(cache / "world")
-    cmt_dir, speaker_dir = _ensure_model(cache / "model", world_dir, args.train_minutes, args.device)
+    cmt_dir, speaker_dir = _choose_model(args, cache, world_dir)
 
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)
     episodes = _pick_episodes(world, args.episodes)
+    print(f"[demo] {len(episodes)} instructions: {PICK_RULE}")
     print(f"[demo] nodes starting (logs in {out / 'logs'})", flush=True)
     runs = _run_nodes(world_dir, cmt_dir, speaker_dir, episodes, world, out, args.device)
-    png = _draw(world, runs, out / "trajectories.png")
-    successes = sum(r["success"] for r in runs)
-    print(f"\n[demo] {successes}/{len(runs)} reached the goal; trajectories: {png}")
+    png = _draw(world_dir, world, runs, out / "trajectories.png")
+    print(f"\n{_overall(runs)}\n[demo] trajectories over the house plans: {png}")
     print(f"[demo] done in {time.monotonic() - started:.0f} s")
     return 0
+
+
+def _overall(runs: Sequence[dict[str, Any]]) -> str:
+    """One line: successes, SR, mean NE and SPL (success weighted by reference / driven length)."""
+    n = len(runs)
+    successes = sum(r["success"] for r in runs)
+    spl = sum(r["success"] * r["episode"].distance / max(r["episode"].distance, r["length"]) for r in runs) / n
+    mean_ne = sum(r["error"] for r in runs) / n
+    return (f"[demo] overall: {successes}/{n} reached the goal (SR {successes / n:.2f}, SPL {spl:.2f}, "
+            f"mean NE {mean_ne:.2f} m)")
+
+
+def _choose_model(args: argparse.Namespace, cache: Path, world_dir: Path) -> tuple[Path, Path]:
+    """The shipped pair, or (--retrain, or none shipped) the demo's own, trained once into the cache."""
+    from crossmap_ros.model.shipped import ShippedModelMissing, default_checkpoint, default_speaker
+
+    if not args.retrain:
+        try:
+            cmt_dir, speaker_dir = default_checkpoint(), default_speaker()
+            print(f"[demo] model: shipped {cmt_dir.parent} (model card: {cmt_dir.parent / 'MODEL.md'})")
+            return cmt_dir, speaker_dir
+        except ShippedModelMissing as error:
+            print(f"[demo] model: {error}\n[demo] model: falling back to --retrain", flush=True)
+    return _ensure_model(cache / "model", world_dir, args.train_minutes, args.device)
 
 
 # -- preparation ---------------------------------------------------------------------------------
@@ -153,7 +184,7 @@ def _ensure_model(model_dir: Path, world_dir: Path, minutes: float, device: str)
 
 
 def _pick_episodes(world: Any, count: int) -> list[Any]:
-    """The first `count` val_unseen episodes of distinct houses (fixed, so runs compare)."""
+    """`count` val_unseen episodes by PICK_RULE (fixed, so runs compare)."""
     chosen, scans = [], set()
     for episode in world.split("val_unseen"):
         if episode.scan not in scans and episode.instructions:
@@ -234,35 +265,71 @@ def _run_episode(client: Any, world: Any, episode: Any, number: int) -> dict[str
     description = client.describe_path([])
     said = description.instruction if description.success else f"(speaker failed: {description.message})"
     print(f"  human  : {instruction}\n  speaker: {said}")
-    return {"episode": episode, "path": path, "success": success, "error": error, "described": said}
+    return {"episode": episode, "path": path, "success": success, "error": error, "described": said,
+            "length": float(result.path_length)}
 
 
-def _draw(world: Any, runs: Sequence[dict[str, Any]], png: Path) -> Path:
-    """Each episode's house graph, reference path (green) and driven path (red) side by side."""
+def _draw(world_dir: Path, world: Any, runs: Sequence[dict[str, Any]], png: Path) -> Path:
+    """One panel per episode and floor it touches: the house plan (rooms with names, walls, doors,
+    objects), the graph, the reference path (green), the driven path (red), start, goal and the
+    3 m success radius."""
+    import json
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(runs), figsize=(6 * len(runs), 6), squeeze=False)
-    for ax, run_info in zip(axes[0], runs):
+    panels = []
+    for number, run_info in enumerate(runs, start=1):
         episode = run_info["episode"]
-        graph = world.graphs[episode.scan]
-        for a, b in graph.graph.edges:
-            pa, pb = graph.position(a), graph.position(b)
-            ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#bbbbbb", lw=0.6, zorder=1)
-        for path, color, label in ((episode.path, "#2ca02c", "reference"), (run_info["path"], "#d62728", "driven")):
-            xy = [graph.position(vp) for vp in path]
-            ax.plot([p[0] for p in xy], [p[1] for p in xy], color=color, lw=2.2, marker="o", ms=3,
-                    label=label, zorder=3)
-        start, goal = graph.position(episode.path[0]), graph.position(episode.path[-1])
-        ax.scatter([start[0]], [start[1]], s=80, color="black", zorder=4, label="start")
-        ax.add_patch(plt.Circle((goal[0], goal[1]), SUCCESS_RADIUS_M, color="#2ca02c", alpha=0.12, zorder=0))
-        verdict = "success" if run_info["success"] else "failure"
-        ax.set_title(f"{episode.scan} #{episode.path_id}: {verdict}, NE {run_info['error']:.1f} m", fontsize=10)
-        ax.set_aspect("equal")
-        ax.legend(loc="best", fontsize=8)
+        record = json.loads((world_dir / "houses" / f"{episode.scan}.json").read_text())
+        floor_of = {v["image_id"]: v["floor"] for v in record["viewpoints"]}
+        floors = sorted({floor_of[vp] for vp in (*episode.path, *run_info["path"])})
+        panels += [(number, run_info, record, floor_of, f) for f in floors]
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 6.0 * rows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_axis_off()
+    for ax, (number, run_info, record, floor_of, f) in zip(axes.flat, panels):
+        _draw_panel(ax, plt, world.graphs[run_info["episode"].scan], record, floor_of, f, run_info, number)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
+    fig.savefig(png, dpi=90)
     plt.close(fig)
     return png
+
+
+def _draw_panel(ax: Any, plt: Any, graph: Any, record: dict, floor_of: dict[str, int], f: int,
+                run_info: dict[str, Any], number: int) -> None:
+    """One floor of one episode: plan, graph edges, both paths (segments touching this floor)."""
+    from crossmap_ros.world.procedural.drawing import draw_floor
+
+    draw_floor(ax, record, f)
+    for a in graph.nodes:
+        for b in graph.neighbors(a):
+            if a < b and f in (floor_of[a], floor_of[b]):
+                pa, pb = graph.position(a), graph.position(b)
+                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#9a9a9a", lw=0.5, zorder=3)
+    episode = run_info["episode"]
+    styles = ((episode.path, "#2ca02c", "-", "reference"), (run_info["path"], "#d62728", "--", "driven"))
+    for path, color, style, label in styles:
+        for k, (a, b) in enumerate(zip(path[:-1], path[1:])):
+            if f in (floor_of[a], floor_of[b]):
+                pa, pb = graph.position(a), graph.position(b)
+                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color=color, ls=style, lw=2.6, zorder=5,
+                        label=label if k == 0 else None)
+    start, goal = episode.path[0], episode.path[-1]
+    if floor_of[start] == f:
+        ax.scatter(*graph.position(start)[:2], s=90, color="black", zorder=6, label="start")
+    if floor_of[goal] == f:
+        gx, gy = graph.position(goal)[:2]
+        ax.add_patch(plt.Circle((gx, gy), SUCCESS_RADIUS_M, color="#2ca02c", alpha=0.15, zorder=4,
+                                label=f"goal radius {SUCCESS_RADIUS_M:.0f} m"))
+        ax.scatter([gx], [gy], s=160, marker="*", color="#2ca02c", edgecolor="black", zorder=6, label="goal")
+    verdict = "SUCCESS" if run_info["success"] else "failure"
+    ax.set_title(f"{number}. {episode.scan[:10]} path {episode.path_id}, floor {f}: {verdict}, "
+                 f"NE {run_info['error']:.1f} m", fontsize=10)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.legend(loc="upper right", fontsize=7)

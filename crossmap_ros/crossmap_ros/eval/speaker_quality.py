@@ -14,8 +14,9 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
+from typing import Any
 
-from crossmap_ros.eval.text_metrics import tokenize
+from crossmap_ros.eval.text_metrics import text_scores, tokenize
 from crossmap_ros.world.procedural.instructions import ROOM_WORDS
 from crossmap_ros.world.spoken import AUGMENT, HELD_OUT
 
@@ -77,3 +78,22 @@ def path_room_types(path: Sequence[str], rooms_of_scan: Mapping[str, str]) -> se
     """Room types the path's viewpoints lie in."""
     return {rooms_of_scan[vp] for vp in path if vp in rooms_of_scan}
 
+
+
+def speaker_text_report(episodes: Sequence[Any], texts: Sequence[str],
+                        rooms: Mapping[str, Mapping[str, str]]) -> dict[str, Any]:
+    """Text metrics against the episodes' human instructions, rooms on path and identical outputs,
+    for the speaker's `texts` (one per episode) and, as the reference figure, for the humans'."""
+    if len(episodes) != len(texts):
+        raise ValueError(f"{len(episodes)} episodes but {len(texts)} texts")
+    keys = [str(ep.path_id) for ep in episodes]
+    report: dict[str, Any] = {"paths": len(texts)}
+    report["text"] = text_scores(dict(zip(keys, texts)), {k: list(ep.instructions) for k, ep in zip(keys, episodes)})
+    report["identical"] = identical_outputs(texts)
+    report["identical_human"] = identical_outputs([ep.instructions[0] for ep in episodes])
+    if rooms:
+        path_rooms = [path_room_types(ep.path, rooms.get(ep.scan, {})) for ep in episodes]
+        report["rooms"] = rooms_on_path(texts, path_rooms)
+        humans = [(text, r) for ep, r in zip(episodes, path_rooms) for text in ep.instructions]
+        report["rooms_human"] = rooms_on_path([t for t, _ in humans], [r for _, r in humans])
+    return report

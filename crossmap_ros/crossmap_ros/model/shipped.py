@@ -61,3 +61,15 @@ def resolve_checkpoints(cmt: str | Path | None, speaker: str | Path | None = Non
     if not cmt:
         return default_checkpoint(), Path(speaker) if speaker else default_speaker()
     return Path(cmt), Path(speaker) if speaker else None
+
+
+STALE_CHECK_SPLIT = "val_unseen"
+STALE_CHECK_COUNT = 200
+STALE_CHECK_RULE = ("instructions floor(i * N / 200), i = 0..199, of the N val_unseen instructions "
+                    "in file order (every path's instructions in turn; all of them when N < 200)")
+
+
+def stale_check_rows(n: int, count: int = STALE_CHECK_COUNT) -> list[int]:
+    """The fixed instruction rows the shipped model is re-scored on (evenly spread, see the rule)."""
+    count = min(count, n)
+    return [i * n // count for i in range(count)]

@@ -59,9 +59,11 @@ class CrossMapSpeaker(nn.Module):
 
     def forward(
         self, o_a: torch.Tensor, path_mask: torch.Tensor, input_ids: torch.Tensor,
-        attention_mask: torch.Tensor, mode: Mode = "causal",
+        attention_mask: torch.Tensor, mode: Mode = "causal", last_only: bool = False,
     ) -> torch.Tensor:
-        """o_a (B,P,Da), path_mask (B,P), input_ids (B,L) -> subword logits (B,L,V)."""
+        """o_a (B,P,Da), path_mask (B,P), input_ids (B,L) -> subword logits (B,L,V), or (B,1,V) for
+        the last position only with `last_only` (decoding: the vocabulary projection of the other
+        positions would be thrown away)."""
         p = o_a.shape[1]
         if p > self.config.max_actions:
             raise ValueError(f"path of {p} steps exceeds config.max_actions={self.config.max_actions}")
@@ -73,7 +75,7 @@ class CrossMapSpeaker(nn.Module):
         mask = self._attention_mask(path_mask, attention_mask, mode)
         for block in self.blocks:
             x, _ = block(x, mask=mask)
-        h = self.head(self.ln(x[:, p:]))
+        h = self.head(self.ln(x[:, -1:] if last_only else x[:, p:]))
         return h @ self.words.word.weight.t() + self.head_bias
 
     def loss(
@@ -120,7 +122,7 @@ class CrossMapSpeaker(nn.Module):
         scores[:, 0] = 0.0  # all beams start identical: keep one
         done = torch.zeros(b * k, dtype=torch.bool, device=o_a.device)
         for i in range(1, max_len):
-            logp = self(o, pm, seqs, seqs != c.pad_id, "causal")[:, -1].log_softmax(-1)
+            logp = self(o, pm, seqs, seqs != c.pad_id, "causal", last_only=True)[:, -1].log_softmax(-1)
             logp[:, [c.cls_id, c.pad_id, c.mask_id]] = float("-inf")
             if no_repeat_ngram > 0:
                 _block_repeats(logp, seqs, no_repeat_ngram, c.pad_id)

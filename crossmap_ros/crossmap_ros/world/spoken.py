@@ -85,7 +85,7 @@ AUGMENT = Vocabulary(
     rooms={
         "kitchen": ("cookhouse", "galley"), "living room": ("parlor", "lounge room"),
         "bedroom": ("bed room", "bedchamber"), "bathroom": ("powder room", "loo"),
-        "hallway": ("passage", "gallery"), "dining room": ("eating area", "dinette"),
+        "hallway": ("passage", "gallery"), "dining room": ("dinner room", "dinette"),
         "office": ("home office", "studio"), "laundry room": ("wash room",),
         "garage": ("car shed",), "closet": ("storage room", "pantry"), "balcony": ("deck",),
         "porch": ("stoop", "patio"), "family room": ("playroom", "tv room"),

@@ -1,4 +1,8 @@
-"""`draw_house`: a top-down plan of a generated house, one panel per floor, with a path on it."""
+"""`draw_house`: a top-down plan of a generated house, one panel per floor, with a path on it.
+
+`draw_floor` draws one floor's plan (rooms, walls, doors, objects) into given axes, for other pictures
+(the demo's trajectories).
+"""
 
 from __future__ import annotations
 
@@ -32,7 +36,7 @@ def draw_house(world_dir: str | Path, scan: str, out_png: str | Path, path: Sequ
     floors = record["floors"]
     fig, axes = plt.subplots(1, floors, figsize=(7.5 * floors, 7.0), squeeze=False)
     for f, ax in enumerate(axes[0]):
-        _draw_floor(ax, record, f)
+        draw_floor(ax, record, f)
         for a in graph.nodes:
             for b in graph.neighbors(a):
                 if a < b and f in (floor_of[a], floor_of[b]):
@@ -68,7 +72,7 @@ def _touches(path: Sequence[str], vp: str, floor_of: dict[str, int], f: int) -> 
     return any(0 <= j < len(path) and floor_of[path[j]] == f for j in (i - 1, i + 1))
 
 
-def _draw_floor(ax: plt.Axes, record: dict, f: int) -> None:
+def draw_floor(ax: plt.Axes, record: dict, f: int) -> None:
     """Rooms (coloured, labelled), objects, walls (exterior thicker) and doors of one floor."""
     for room in record["rooms"]:
         if room["floor"] != f:

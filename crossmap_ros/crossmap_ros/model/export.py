@@ -1,0 +1,72 @@
+"""Write a trained CMT and its speaker as the compact pair that ships (model/compact.py, model/shipped.py).
+
+OUT/cmt/      config.json (+ "storage"), model.safetensors without the frozen word table,
+              trainer_state.json as training wrote it (ablation, max_steps, metrics)
+OUT/speaker/  the same for the speaker; its trainer_state's cmt_sha256 is the digest of OUT/cmt's
+              weights file, so the describer's check ties the pair together exactly as before
+Both are reloaded and compared with the originals before the call returns.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import save_file
+from torch import nn
+
+from .checkpoint import CheckpointError, load_model, load_trainer_state, save_checkpoint, weights_digest
+from .cmt import CrossMapTransformer
+from .compact import compact_state
+from .speaker import CrossMapSpeaker
+
+MAX_ABS_DIFF = {"float32": 0.0, "float16": 1e-2}
+"""Largest weight difference accepted between an original and its reloaded export (fp16 rounding)."""
+
+
+def write_compact(directory: Path, model: nn.Module, trainer_state: dict[str, Any] | None, dtype: str) -> Path:
+    """A checkpoint folder in model/checkpoint.py's layout whose weights are stored compactly."""
+    save_checkpoint(directory, model, trainer_state=trainer_state)
+    weights, storage = compact_state(model, dtype)
+    save_file(weights, str(directory / "model.safetensors"))
+    meta = json.loads((directory / "config.json").read_text())
+    meta["storage"] = storage
+    (directory / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return directory
+
+
+def _check_roundtrip(original: nn.Module, directory: Path, dtype: str) -> None:
+    """The export loads to the original's weights, up to the storage dtype's rounding."""
+    reloaded = load_model(directory)
+    theirs = reloaded.state_dict()
+    for name, tensor in original.state_dict().items():
+        if tensor.is_floating_point():
+            diff = float((tensor.float().cpu() - theirs[name]).abs().max()) if tensor.numel() else 0.0
+            if diff > MAX_ABS_DIFF[dtype]:
+                raise CheckpointError(f"{directory}: tensor {name!r} differs by {diff:g} after export")
+        elif not torch.equal(tensor.cpu(), theirs[name]):
+            raise CheckpointError(f"{directory}: tensor {name!r} changed after export")
+
+
+def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float16") -> tuple[Path, Path]:
+    """Export the CMT in `cmt_dir` and the speaker in `speaker_dir` into `out` (cmt/, speaker/)."""
+    cmt = load_model(cmt_dir)
+    speaker = load_model(speaker_dir)
+    if not isinstance(cmt, CrossMapTransformer):
+        raise CheckpointError(f"{cmt_dir}: not a CMT checkpoint")
+    if not isinstance(speaker, CrossMapSpeaker):
+        raise CheckpointError(f"{speaker_dir}: not a speaker checkpoint")
+    speaker_state = dict(load_trainer_state(speaker_dir) or {})
+    expected = speaker_state.get("cmt_sha256")
+    if expected and expected != weights_digest(cmt_dir):
+        raise CheckpointError(f"{speaker_dir}: the speaker learned the o_a of another CMT, not of {cmt_dir}")
+    cmt_out = write_compact(Path(out) / "cmt", cmt, load_trainer_state(cmt_dir), dtype)
+    speaker_state.update({"cmt": "../cmt", "cmt_sha256": weights_digest(cmt_out),
+                          "exported_from": {"cmt": str(Path(cmt_dir).resolve()),
+                                            "speaker": str(Path(speaker_dir).resolve())}})
+    speaker_out = write_compact(Path(out) / "speaker", speaker, speaker_state, dtype)
+    _check_roundtrip(cmt, cmt_out, dtype)
+    _check_roundtrip(speaker, speaker_out, dtype)
+    return cmt_out, speaker_out
