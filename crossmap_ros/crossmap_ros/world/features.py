@@ -68,6 +68,7 @@ class FeatureStore:
 
     def __init__(self, keys: list[Key], array: np.ndarray, source: str = "<memory>") -> None:
         self.source = source
+        array = np.asarray(array)
         if array.dtype not in STORED_DTYPES:
             array = array.astype(np.float32)
         array = np.ascontiguousarray(array)
