@@ -22,8 +22,9 @@ from .cmt import CrossMapTransformer
 from .compact import compact_state
 from .speaker import CrossMapSpeaker
 
-MAX_ABS_DIFF = {"float32": 0.0, "float16": 1e-2}
-"""Largest weight difference accepted between an original and its reloaded export (fp16 rounding)."""
+MAX_REL_DIFF = {"float32": 0.0, "float16": 1e-3}
+"""Largest weight difference accepted between an original and its reloaded export, relative to the
+tensor's largest magnitude (fp16 keeps 11 significant bits: rounding is below 2**-11)."""
 
 
 def write_compact(directory: Path, model: nn.Module, trainer_state: dict[str, Any] | None, dtype: str) -> Path:
@@ -43,8 +44,10 @@ def _check_roundtrip(original: nn.Module, directory: Path, dtype: str) -> None:
     theirs = reloaded.state_dict()
     for name, tensor in original.state_dict().items():
         if tensor.is_floating_point():
-            diff = float((tensor.float().cpu() - theirs[name]).abs().max()) if tensor.numel() else 0.0
-            if diff > MAX_ABS_DIFF[dtype]:
+            if not tensor.numel():
+                continue
+            diff = float((tensor.float().cpu() - theirs[name]).abs().max())
+            if diff > MAX_REL_DIFF[dtype] * max(1.0, float(tensor.abs().max())):
                 raise CheckpointError(f"{directory}: tensor {name!r} differs by {diff:g} after export")
         elif not torch.equal(tensor.cpu(), theirs[name]):
             raise CheckpointError(f"{directory}: tensor {name!r} changed after export")

@@ -28,11 +28,10 @@ def shipped_model_dir() -> Path:
     """The folder of the shipped model ($CROSSMAP_MODEL_DIR, else the package's models/embedded)."""
     override = os.environ.get(ENV_VAR)
     folder = Path(override).expanduser() if override else PACKAGE_MODEL_DIR
-    missing = [part for part in ("cmt", "speaker") if not (folder / part / "config.json").is_file()]
+    missing = [f"{part}/config.json" for part in ("cmt", "speaker") if not (folder / part / "config.json").is_file()]
     if missing:
         where = f"${ENV_VAR}={override}" if override else str(folder)
-        raise ShippedModelMissing(f"no shipped model in {where} (missing {', '.join(missing)}/config.json): "
-                                  f"{EXPORT_HINT}")
+        raise ShippedModelMissing(f"no shipped model in {where} (missing {', '.join(missing)}): {EXPORT_HINT}")
     return folder
 
 

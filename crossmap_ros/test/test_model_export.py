@@ -1,0 +1,121 @@
+"""`crossmap export-model` and the shipped-model lookup: compact files, faithful reload, digest checks,
+a model card from measured numbers, and every default-model user (describe, demo drawing) on a tiny run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors import safe_open
+
+from crossmap_ros.cli import main
+from crossmap_ros.commands import demo
+from crossmap_ros.model.checkpoint import load_model, load_trainer_state, weights_digest
+from crossmap_ros.model.compact import StoredWeightsError, minilm_word_digest
+from crossmap_ros.model.language import load_minilm_embeddings
+from crossmap_ros.model.shipped import ENV_VAR, ShippedModelMissing, default_checkpoint, default_speaker
+from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.world.procedural import generate_world
+from crossmap_ros.world.world import World
+
+torch.set_num_threads(1)
+KW = dict(seed=7, houses=4, paths_per_house=12, val_seen_per_house=3, progress=False)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("export")
+    world, run, spk, out = root / "world", root / "run", root / "spk", root / "shipped"
+    generate_world(world, **KW)
+    assert main(["train", "--world", str(world), "--config", "tiny", "--updates", "6", "--out", str(run),
+                 "--no-progress"]) == 0
+    assert main(["train", "--phase", "speaker", "--world", str(world), "--cmt", str(run / "best"), "--out", str(spk),
+                 "--speaker-size", "tiny", "--updates", "4", "--eval-every", "4", "--eval-paths", "4",
+                 "--no-progress"]) == 0
+    assert main(["export-model", "--checkpoint", str(run / "best"), "--speaker", str(spk / "speaker"),
+                 "--world", str(world), "--out", str(out), "--command", "crossmap train --config tiny (test)"]) == 0
+    return {"world": world, "run": run, "speaker": spk / "speaker", "out": out}
+
+
+def test_export_stores_compact_fp16_weights_without_the_frozen_word_table(exported) -> None:
+    """The CMT's frozen MiniLM table is dropped; the tiny speaker's own trained 16-d table is kept."""
+    out = exported["out"]
+    for part, frozen in (("cmt", True), ("speaker", False)):
+        with safe_open(str(out / part / "model.safetensors"), framework="pt") as f:
+            names = list(f.keys())
+            assert ("words.word.weight" not in names) == frozen
+            assert {f.get_tensor(n).dtype for n in names if f.get_tensor(n).is_floating_point()} == {torch.float16}
+        rebuilt = json.loads((out / part / "config.json").read_text())["storage"]["rebuilt"]
+        assert rebuilt == ({"words.word.weight": {"source": "minilm_word_embeddings", "sha256": minilm_word_digest()}}
+                           if frozen else {})
+    size = (out / "cmt" / "model.safetensors").stat().st_size
+    assert size < 0.1 * (exported["run"] / "best" / "model.safetensors").stat().st_size
+
+
+def test_exported_models_reload_to_the_originals(exported) -> None:
+    for original, part in ((exported["run"] / "best", "cmt"), (exported["speaker"], "speaker")):
+        mine, theirs = load_model(original).state_dict(), load_model(exported["out"] / part).state_dict()
+        if part == "cmt":
+            assert torch.equal(theirs["words.word.weight"], load_minilm_embeddings()["word"])
+        for name, tensor in mine.items():
+            assert theirs[name].dtype == tensor.dtype
+            assert torch.allclose(theirs[name], tensor, atol=2e-3 * max(1.0, float(tensor.abs().max()))), name
+    state = load_trainer_state(exported["out"] / "speaker")
+    assert state["cmt_sha256"] == weights_digest(exported["out"] / "cmt")  # the describer's tie holds
+
+
+def test_card_and_metrics_are_measured_on_the_exported_pair(exported) -> None:
+    out = exported["out"]
+    report = json.loads((out / "metrics.json").read_text())
+    metrics, prov = report["metrics"], report["provenance"]
+    world = World.load(exported["world"])
+    original = NavigatorScorer(world, exported["run"] / "best").score(world.split("val_unseen"))
+    assert abs(metrics["navigator"]["val_unseen"]["SR"] - original["SR"]) <= 0.06  # fp16 storage
+    assert metrics["navigator"]["val_unseen"]["count"] == original["count"]
+    assert set(metrics["robustness"]) == {"asr", "polite", "synonyms", "spoken"}
+    speaker = metrics["speaker"]["val_unseen"]
+    assert "rooms_on_path" in speaker["rooms"] and speaker["rooms_human"]["rooms_on_path"] > 0.9  # NaN: names none
+    assert metrics["stale_check"]["count"] == min(200, original["count"])
+    assert prov["world"]["seed"] == KW["seed"] and prov["commands"] == ["crossmap train --config tiny (test)"]
+    card = (out / "MODEL.md").read_text()
+    for needle in ("crossmap train --config tiny (test)", "## Navigator", "val_unseen", "rooms on path",
+                   "followability", "Stale check", "crossmap export-model --checkpoint"):
+        assert needle in card, needle
+
+
+def test_a_changed_minilm_table_is_refused(exported, tmp_path: Path) -> None:
+    import shutil
+
+    copy = tmp_path / "cmt"
+    shutil.copytree(exported["out"] / "cmt", copy)
+    meta = json.loads((copy / "config.json").read_text())
+    meta["storage"]["rebuilt"]["words.word.weight"]["sha256"] = "0" * 64
+    (copy / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(StoredWeightsError, match="another MiniLM word table"):
+        load_model(copy)
+
+
+def test_shipped_lookup_and_describe_without_a_checkpoint(exported, monkeypatch, tmp_path: Path, capsys) -> None:
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "none"))
+    with pytest.raises(ShippedModelMissing, match="crossmap export-model"):
+        default_checkpoint()
+    monkeypatch.setenv(ENV_VAR, str(exported["out"]))
+    assert default_checkpoint() == exported["out"] / "cmt" and default_speaker() == exported["out"] / "speaker"
+    episode = World.load(exported["world"]).split("val_unseen")[0]
+    assert main(["describe", "--world", str(exported["world"]), "--path-id", str(episode.path_id)]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["path"] == list(episode.path) and printed["heading"] == pytest.approx(episode.heading)
+
+
+def test_demo_draws_the_house_plans_and_states_its_rule(exported, tmp_path: Path) -> None:
+    world = World.load(exported["world"])
+    episodes = demo._pick_episodes(world, 5)
+    assert len({ep.scan for ep in episodes}) == len(episodes)
+    runs = [{"episode": ep, "path": list(ep.path[:2]) if i else list(ep.path), "success": not i,
+             "error": 0.0 if not i else 4.0, "length": ep.distance} for i, ep in enumerate(episodes)]
+    png = demo._draw(exported["world"], world, runs, tmp_path / "demo.png")
+    assert png.stat().st_size > 20_000
+    line = demo._overall(runs)
+    assert f"1/{len(runs)} reached the goal" in line and "SPL" in line

@@ -1,0 +1,79 @@
+"""The shipped model cannot go stale silently: it loads, stays small, and keeps its SR on the fixed
+200-instruction val_unseen subset (model/shipped.py's rule) within TOLERANCE of its model card.
+
+Skipped, with the reason, while no model is shipped in crossmap_ros/models/embedded.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from crossmap_ros.model.shipped import (
+    STALE_CHECK_SPLIT, ShippedModelMissing, shipped_model_dir, stale_check_rows,
+)
+
+torch.set_num_threads(1)
+TOLERANCE = 0.03
+"""Greedy CPU evaluation is deterministic; this allows for other CPUs' float rounding only."""
+MAX_BYTES = 15_000_000
+REPO_WORLD = Path(__file__).resolve().parents[2] / "artifacts" / "world"
+
+
+@pytest.fixture(scope="module")
+def shipped() -> Path:
+    try:
+        return shipped_model_dir()
+    except ShippedModelMissing as error:
+        pytest.skip(f"no shipped model yet: {error}")
+
+
+@pytest.fixture(scope="module")
+def card(shipped: Path) -> dict:
+    return json.loads((shipped / "metrics.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def world_dir(shipped: Path, card: dict, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The world the model was measured on: artifacts/world when it is that world, else generated."""
+    from crossmap_ros.world.procedural import generate_world
+
+    meta = card["provenance"]["world"]
+    digest = meta[f"{STALE_CHECK_SPLIT}_sha256"]
+    split_file = REPO_WORLD / "r2r" / f"R2R_{STALE_CHECK_SPLIT}.json"
+    if split_file.is_file() and hashlib.sha256(split_file.read_bytes()).hexdigest() == digest:
+        return REPO_WORLD
+    root = tmp_path_factory.mktemp("world") / "world"
+    generate_world(root, seed=meta["seed"], houses=meta["houses"], progress=False)
+    regenerated = hashlib.sha256((root / "r2r" / f"R2R_{STALE_CHECK_SPLIT}.json").read_bytes()).hexdigest()
+    assert regenerated == digest, "the world generator no longer makes the world the model was trained on: re-export"
+    return root
+
+
+def test_shipped_model_is_small_and_documented(shipped: Path) -> None:
+    size = sum(p.stat().st_size for p in shipped.rglob("*") if p.is_file())
+    assert size <= MAX_BYTES, f"the shipped model takes {size / 1e6:.1f} MB (at most {MAX_BYTES / 1e6:.0f})"
+    assert "## Navigator" in (shipped / "MODEL.md").read_text()
+
+
+def test_shipped_model_keeps_its_success_rate(shipped: Path, card: dict, world_dir: Path) -> None:
+    from crossmap_ros.model.describe import PathDescriber
+    from crossmap_ros.train.scoring import NavigatorScorer
+    from crossmap_ros.world.world import World
+
+    world = World.load(world_dir)
+    episodes = world.split(STALE_CHECK_SPLIT)
+    rows = stale_check_rows(sum(len(ep.instructions) for ep in episodes))
+    scores = NavigatorScorer(world, shipped / "cmt").score(episodes, np.asarray(rows))
+    recorded = card["metrics"]["stale_check"]["SR"]
+    assert scores["count"] == len(rows)
+    assert scores["SR"] >= recorded - TOLERANCE, (
+        f"shipped model SR {scores['SR']:.3f} on the fixed subset, {recorded:.3f} when exported: the model code "
+        "changed under it (retrain and re-export, or fix the regression)")
+    describer = PathDescriber.from_checkpoints(shipped / "cmt", shipped / "speaker")  # the pair still ties
+    assert describer.describe(world, episodes[0].scan, episodes[0].path).strip()
