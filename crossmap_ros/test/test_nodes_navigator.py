@@ -166,16 +166,6 @@ def test_bad_panoramas_are_dropped_with_a_reason(at_start, client) -> None:
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a"
 
 
-def test_panorama_of_an_unknown_node_aborts_with_a_reason(at_start, client) -> None:
-    client.publish_panorama(_panorama("ghost", np.ones((36, FEATURE_DIM))))
-    assert client.wait_for(lambda: client.navigator_value("robot_node") == "ghost")  # it arrived
-    result = client.follow("walk", max_steps=2)
-    assert result.reason == Result.REASON_ERROR, result.message
-    assert "no valid panorama of the robot's node a" in result.message and "'ghost'" in result.message
-    assert client.reset_robot("a", SCAN).success
-    assert client.follow("walk", max_steps=1).reason == Result.REASON_STEP_LIMIT
-
-
 def test_checkpoint_missing_or_mismatching(nodes, tiny_world, checkpoints, tmp_path, at_start) -> None:
     from crossmap_ros.nodes.client import CrossMapClient
 

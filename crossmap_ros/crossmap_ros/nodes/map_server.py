@@ -25,7 +25,7 @@ from crossmap_interfaces.srv import GetAdjacentEdges, ResetRobot
 from geometry_msgs.msg import Point, Pose, PoseStamped
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from crossmap_ros.nodes.common import (
@@ -76,6 +76,12 @@ class MapServer(Node):
                               limits=(0.0, 100.0))
         panorama_topic = declare(self, "panorama_topic", "panorama", "Panorama output topic.", read_only=True)
         waypoint_topic = declare(self, "waypoint_topic", "next_waypoint", "Waypoint input topic.", read_only=True)
+        self._active_goal_topic = declare(
+            self, "active_goal_topic", "navigator/active_goal",
+            "Latched topic on which the navigator announces the goal it drives.", read_only=True)
+        self._idle_waypoints = declare(
+            self, "idle_waypoints", True, "Accept waypoints without a goal id while no goal is active "
+            "(teleoperation); false: only the announced goal's waypoints move the robot.", read_only=True)
         follow_parameters(self, {"speed_mps": self._set_speed})
         self._world = self._load_world(world_dir)
 
@@ -83,6 +89,8 @@ class MapServer(Node):
         self._pose_pub = self.create_publisher(PoseStamped, "~/pose", LATCHED_QOS)
         self._map_pub = self.create_publisher(MarkerArray, "~/map_markers", LATCHED_QOS)
         self._path_pub = self.create_publisher(PathMsg, "~/driven_path", LATCHED_QOS)
+        # Created before the waypoint subscription: when both are ready, the announcement is taken first.
+        self.create_subscription(String, self._active_goal_topic, self._on_active_goal, LATCHED_QOS)
         self.create_subscription(Waypoint, waypoint_topic, self._on_waypoint, COMMAND_QOS)
         self.create_service(GetAdjacentEdges, "~/get_adjacent_edges", self._on_get_edges, qos_profile=SERVICE_QOS)
         self.create_service(ResetRobot, "~/reset", self._on_reset, qos_profile=SERVICE_QOS)
@@ -92,6 +100,7 @@ class MapServer(Node):
         self._node_id = ""
         self._heading = 0.0
         self._motion: _Motion | None = None
+        self._active_goal = ""
         self._driven = PathMsg()
         self._driven_goal = ""
         ok, message = self._place(scan or next(iter(self._world.graphs)), start, r2r_heading(yaw))
@@ -168,8 +177,11 @@ class MapServer(Node):
             self.get_logger().error(f"reset rejected: {message}")
         return response
 
+    def _on_active_goal(self, msg: String) -> None:
+        self._active_goal = msg.data
+
     def _on_waypoint(self, msg: Waypoint) -> None:
-        reason = self._reject_reason(msg.node_id)
+        reason = self._unauthorised(msg.goal_id) or self._reject_reason(msg.node_id)
         if reason:
             self.get_logger().warning(f"waypoint {msg.node_id!r} (goal {msg.goal_id!r}) rejected: {reason}")
             return
@@ -203,6 +215,21 @@ class MapServer(Node):
         if not self._graph.has_edge(self._node_id, target):
             return f"not adjacent to the robot's node {self._node_id}"
         return ""
+
+    def _unauthorised(self, goal_id: str) -> str:
+        """Why a waypoint of `goal_id` may not move the robot ("" when it may).
+
+        While the navigator drives a goal, only that goal's waypoints count, so a third party's
+        waypoint cannot steer the robot mid-run; while idle, waypoints without a goal id are
+        teleoperation (unless idle_waypoints is false). This guards against mistakes and casual
+        spoofing on one host; access control proper is SROS2's (README, securing the graph).
+        """
+        active = self._active_goal if self.count_publishers(self._active_goal_topic) else ""
+        if active:
+            return "" if goal_id == active else f"the active goal is {active!r}, not {goal_id!r}"
+        if goal_id:
+            return f"goal {goal_id!r} is not the active goal (no goal is active)"
+        return "" if self._idle_waypoints else "no goal is active and idle_waypoints is false"
 
     def _arrive(self, node_id: str, heading: float) -> None:
         self._motion = None

@@ -1,9 +1,15 @@
 """navigator: follows a natural-language instruction with the CrossMap Transformer, one waypoint a step.
 
-Per step: take the latest valid panorama (the robot's node), query the edges leaving that node,
-run one NavigationPolicy step, publish the chosen neighbour on /next_waypoint and wait for the
-map server's panorama of that neighbour; until STOP, the step limit, cancel, pre-emption or an
-error. Instructions come from the FollowInstruction action or from /nav_instruction.
+Per step: take the panorama of the robot's node, run one NavigationPolicy step on it and the
+edges leaving the node, publish the chosen neighbour on /next_waypoint and wait for arrival (a
+panorama of that neighbour, confirmed by the map server's edges answer); until STOP, the step
+limit, cancel, pre-emption or an error. Instructions come from the FollowInstruction action or
+from /nav_instruction.
+
+What it believes: only panoramas of the node it waits for (kept per node, so another node's
+panorama hides nothing), with features within +-feature_limit; arrival only once the map server
+says the robot is there. It announces the goal it drives on ~/active_goal, and the map server
+takes only that goal's waypoints while it runs.
 
 Runs execute one at a time on a worker thread owned by this node (the policy is not thread-safe
 and a step blocks on service answers that the executor's threads deliver).
@@ -11,8 +17,8 @@ and a step blocks on service answers that the executor's threads deliver).
 Pre-emption rule: the newest valid instruction wins. A new goal or /nav_instruction message ends
 the running one at its next step boundary (a waypoint already sent is driven to its node first),
 with reason PREEMPTED; a queued instruction that never started is replaced the same way. Invalid
-instructions (empty or whitespace) are rejected and pre-empt nothing. Cancel also takes effect at
-the next step boundary.
+instructions (empty once whitespace, control and zero-width characters are gone) are rejected
+and pre-empt nothing. Cancel also takes effect at the next step boundary.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import math
 import threading
 import time
 import uuid
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +40,7 @@ from geometry_msgs.msg import Point
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker
@@ -54,11 +62,14 @@ from crossmap_ros.nodes.common import (
     spin_nodes,
 )
 from crossmap_ros.nodes.rviz import instruction_marker
+from crossmap_ros.nodes.text import for_log, read_instruction
 
 Result = FollowInstruction.Result
 NUM_VIEWS = 36
 _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
 _CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
+_PANORAMA_NODES = 64  # panoramas kept, one per node, newest nodes first
+_ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge its goal id
 
 
 class _RunEnded(Exception):
@@ -92,14 +103,39 @@ class _Run:
 
 
 @dataclass
-class _PanoramaState:
-    """The latest valid panorama, counted so a run can tell a new arrival from an old message."""
+class _Panorama:
+    """A valid panorama, numbered in arrival order so a run can tell a new arrival from an old one."""
+
+    count: int
+    node_id: str
+    heading: float  # R2R convention, as the policy reads it
+    features: np.ndarray
+
+
+@dataclass
+class _Panoramas:
+    """The latest valid panorama of each node (the most recent _PANORAMA_NODES nodes).
+
+    Kept per node so that a panorama of some other node (a stray or spoofed publisher) cannot
+    hide the one of the robot's node: a run only reads the panorama of the node it waits for.
+    """
 
     count: int = 0
-    node_id: str = ""
-    heading: float = 0.0
-    features: np.ndarray | None = None
+    latest_node: str = ""
     rejection: str = ""  # why the last rejected panorama was rejected
+    by_node: OrderedDict[str, _Panorama] = field(default_factory=OrderedDict)
+
+    def add(self, node_id: str, heading: float, features: np.ndarray) -> None:
+        self.count += 1
+        self.latest_node = node_id
+        self.by_node.pop(node_id, None)
+        self.by_node[node_id] = _Panorama(self.count, node_id, heading, features)
+        while len(self.by_node) > _PANORAMA_NODES:
+            self.by_node.popitem(last=False)
+
+    def newer(self, node_id: str, than: int) -> _Panorama | None:
+        pano = self.by_node.get(node_id)
+        return pano if pano is not None and pano.count > than else None
 
 
 class Navigator(Node):
@@ -127,6 +163,10 @@ class Navigator(Node):
                                     "Instruction input topic (std_msgs/String).", read_only=True)
         diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of diagnostics messages [s].",
                               limits=(0.01, 3600.0))
+        self._feature_limit = declare(
+            self, "feature_limit", 1000.0, "Largest magnitude a panorama feature may have; a panorama "
+            "with a larger value is rejected as corrupt or spoofed (real features are O(1) to O(10)).",
+            read_only=True, limits=(1e-6, 1e30))
         problem = device_problem(self._device)
         if problem:
             raise StartupError(f"navigator: {problem}")
@@ -138,6 +178,7 @@ class Navigator(Node):
         self._edges = self.create_client(GetAdjacentEdges, edges_service, callback_group=group)
         self._waypoint_pub = self.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
         self._path_pub = self.create_publisher(NavigatedPath, "~/path", LATCHED_QOS)
+        self._active_goal_pub = self.create_publisher(String, "~/active_goal", LATCHED_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", DIAGNOSTICS_QOS)
         self._marker_pub = self.create_publisher(Marker, "~/instruction_marker", LATCHED_QOS)
         self.create_subscription(Panorama, panorama_topic, self._on_panorama, PANORAMA_QOS, callback_group=group)
@@ -157,7 +198,7 @@ class Navigator(Node):
         self._robot_position = Point()  # of the robot's node, from the last edges answer
 
         self._lock = threading.Condition()
-        self._pano = _PanoramaState()
+        self._panos = _Panoramas()
         self._pending: _Run | None = None
         self._active: _Run | None = None
         self._last_outcome = "none yet"
@@ -183,7 +224,7 @@ class Navigator(Node):
                 if threads > 0:
                     torch.set_num_threads(threads)
                 return NavigationPolicy.from_checkpoint(self._checkpoint, self._device), ""
-            except (OSError, ValueError, KeyError, RuntimeError) as error:
+            except Exception as error:  # any unreadable checkpoint: the node serves and says why
                 message = f"cannot load checkpoint {self._checkpoint}: {error}"
         self.get_logger().error(message)
         return None, message
@@ -193,11 +234,11 @@ class Navigator(Node):
         reason = self._panorama_problem(msg)
         with self._lock:
             if reason:
-                self._pano.rejection = f"panorama of node {msg.node_id!r} rejected: {reason}"
-                self.get_logger().error(self._pano.rejection)
+                self._panos.rejection = f"panorama of node {msg.node_id!r} rejected: {reason}"
+                self.get_logger().error(self._panos.rejection)
                 return
             features = np.asarray(msg.features, dtype=np.float32).reshape(NUM_VIEWS, msg.feature_dim)
-            self._pano = _PanoramaState(self._pano.count + 1, msg.node_id, r2r_heading(msg.robot_yaw), features)
+            self._panos.add(msg.node_id, r2r_heading(msg.robot_yaw), features)
             self._lock.notify_all()
 
     def _panorama_problem(self, msg: Panorama) -> str:
@@ -212,28 +253,31 @@ class Navigator(Node):
             return f"feature_dim {msg.feature_dim} does not match the policy's view_dim {self._view_dim}"
         if not math.isfinite(msg.robot_yaw):
             return f"robot_yaw is {msg.robot_yaw}"
-        if not np.isfinite(np.asarray(msg.features, dtype=np.float32)).all():
+        features = np.asarray(msg.features, dtype=np.float32)
+        if not np.isfinite(features).all():
             return "features contain NaN or inf"
+        largest = float(np.abs(features).max())
+        if largest > self._feature_limit:
+            return f"a feature value of magnitude {largest:.3g} is outside the declared range +-{self._feature_limit:g}"
         return ""
 
     def _on_instruction(self, msg: String) -> None:
-        problem = _instruction_problem(msg.data)
-        if problem:
-            self.get_logger().error(f"/nav_instruction ignored: {problem}")
+        instruction = read_instruction(msg.data)
+        if not instruction:
+            self.get_logger().error(f"/nav_instruction ignored: {_EMPTY} {for_log(msg.data)}")
             return
-        self._submit(_Run(str(uuid.uuid4()), msg.data.strip(), self._max_steps))
+        self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps))
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
-        problem = _instruction_problem(goal.instruction)
-        if problem:
-            self.get_logger().error(f"goal rejected: {problem}")
+        if not read_instruction(goal.instruction):
+            self.get_logger().error(f"goal rejected: {_EMPTY} {for_log(goal.instruction)}")
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
         """Queue the goal as a run and block this executor thread until the worker has ended it."""
         request = goal_handle.request
-        run = _Run(str(uuid.UUID(bytes=bytes(goal_handle.goal_id.uuid))), request.instruction.strip(),
+        run = _Run(str(uuid.UUID(bytes=bytes(goal_handle.goal_id.uuid))), read_instruction(request.instruction),
                    int(request.max_steps) or self._max_steps, goal_handle)
         self._submit(run)
         run.done.wait()  # set by _finish, which close() guarantees for every run
@@ -253,7 +297,7 @@ class Navigator(Node):
             if self._active is not None:
                 self._active.preempted = True
             self._lock.notify_all()
-        self.get_logger().info(f"[{run.goal_id}] instruction: {run.instruction!r} (max {run.max_steps} steps)")
+        self.get_logger().info(f"[{run.goal_id}] instruction: {for_log(run.instruction)} (max {run.max_steps} steps)")
         if replaced is not None:
             self._finish(replaced, Result.REASON_PREEMPTED, f"replaced by {run.goal_id} before it started")
 
@@ -267,6 +311,7 @@ class Navigator(Node):
                 run, self._pending = self._pending, None
                 self._active = run
             try:
+                self._announce_goal(run.goal_id)
                 reason, message = self._navigate(run)
             except _RunEnded as ended:
                 reason, message = ended.reason, ended.message
@@ -276,6 +321,16 @@ class Navigator(Node):
             with self._lock:
                 self._active = None
             self._finish(run, reason, message)
+            self._announce_goal("")
+
+    def _announce_goal(self, goal_id: str) -> None:
+        """Tell the map server whose waypoints to take ("" when idle), and wait until it has heard.
+
+        The map server accepts a waypoint only when it carries the announced goal id, so a third
+        party's waypoint cannot steer the robot during a run (map_server._unauthorised).
+        """
+        self._active_goal_pub.publish(String(data=goal_id))
+        self._active_goal_pub.wait_for_all_acked(Duration(seconds=_ANNOUNCE_S))
 
     def _navigate(self, run: _Run) -> tuple[int, str]:
         """Follow one instruction; returns (reason, message) or raises _RunEnded."""
@@ -291,14 +346,12 @@ class Navigator(Node):
         # The map server says where the robot is; the panorama must be of that node (a reset or
         # an arrival may still be in flight, or a stray publisher may have sent another node's).
         start, edges = self._adjacent_edges("")
-        pano = self._wait_panorama(run, lambda p: p.count > 0 and p.node_id == start,
+        pano = self._wait_panorama(run, start, 0, time.monotonic() + self._arrival_timeout,
                                    f"no valid panorama of the robot's node {start} within "
                                    f"{self._arrival_timeout:.1f} s")
         run.path, run.start_heading = [pano.node_id], pano.heading
         for step in range(run.max_steps):
             self._check_interrupts(run)
-            if step > 0:
-                _node, edges = self._adjacent_edges(pano.node_id)
             decision = self._policy.step(pano.features, pano.heading, [
                 CandidateEdge(e.target_id, r2r_heading(e.yaw), e.elevation, e.distance) for e in edges])
             probability = decision.probabilities.get(decision.target_id or "STOP", 1.0)
@@ -308,17 +361,9 @@ class Navigator(Node):
                 if decision.forced:
                     return Result.REASON_STEP_LIMIT, f"model limit of {step} actions reached{notes}"
                 return Result.REASON_STOPPED, f"stopped at {pano.node_id} after {step} moves{notes}"
-            with self._lock:
-                seen = self._pano.count
             edge = next(e for e in edges if e.target_id == decision.target_id)
-            self._waypoint_pub.publish(self._waypoint(run, edge))
-            target = edge.target_id
-            pano = self._wait_panorama(
-                run, lambda p, s=seen, t=target: p.count > s and p.node_id == t,
-                f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
-                "(waypoint rejected, or map server down)", interruptible=False,
-            )
-            run.path.append(target)
+            pano, edges = self._drive(run, edge)
+            run.path.append(edge.target_id)
             run.length += edge.distance
         return Result.REASON_STEP_LIMIT, f"step limit of {run.max_steps} reached{notes}"
 
@@ -330,20 +375,47 @@ class Navigator(Node):
         if self._closing:
             raise _RunEnded(Result.REASON_ERROR, "navigator shutting down")
 
-    def _wait_panorama(self, run: _Run, ready, problem: str, interruptible: bool = True) -> _PanoramaState:
-        """Wait for a panorama satisfying `ready`; while driving, cancel/pre-emption wait for arrival."""
-        deadline = time.monotonic() + self._arrival_timeout
+    def _drive(self, run: _Run, edge: Edge) -> tuple[_Panorama, list[Edge]]:
+        """Send the waypoint and wait for arrival: (panorama, edges) of the waypoint's node.
+
+        Arrival is a panorama of that node received after the waypoint, confirmed by the map
+        server's own answer that the robot is there: a panorama published by anyone else while
+        the robot still drives (or after the waypoint was rejected) is ignored.
+        """
+        target = edge.target_id
         with self._lock:
-            while not ready(self._pano):
+            seen = self._panos.count
+        self._waypoint_pub.publish(self._waypoint(run, edge))
+        deadline = time.monotonic() + self._arrival_timeout
+        problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
+                   "(waypoint rejected, or map server down)")
+        while True:
+            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False)
+            node, edges = self._adjacent_edges("")
+            if node == target:
+                return pano, edges
+            self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
+                                      f"has the robot at {node}, not yet at the waypoint")
+            seen = pano.count
+
+    def _wait_panorama(self, run: _Run, node_id: str, after: int, deadline: float, problem: str,
+                       interruptible: bool = True) -> _Panorama:
+        """Wait for a panorama of `node_id` newer than number `after`; while driving
+        (not interruptible), cancel and pre-emption wait for the arrival."""
+        with self._lock:
+            while (pano := self._panos.newer(node_id, after)) is None:
                 if interruptible:
                     self._check_interrupts(run)
+                if self._closing:
+                    raise _RunEnded(Result.REASON_ERROR, "navigator shutting down")
                 remaining = deadline - time.monotonic()
-                if remaining <= 0 or self._closing:
-                    latest = f" (latest valid panorama: node {self._pano.node_id!r})" if self._pano.count else ""
-                    extra = f"; last {self._pano.rejection}" if self._pano.rejection else ""
+                if remaining <= 0:
+                    panos = self._panos
+                    latest = f" (latest valid panorama: node {panos.latest_node!r})" if panos.count else ""
+                    extra = f"; last {panos.rejection}" if panos.rejection else ""
                     raise _RunEnded(Result.REASON_ERROR, problem + latest + extra)
                 self._lock.wait(min(remaining, _POLL_S))
-            return self._pano
+            return pano
 
     def _adjacent_edges(self, node_id: str) -> tuple[str, list[Edge]]:
         """(node, edges leaving it) from the map server, "" meaning the robot's node; _RunEnded(ERROR)
@@ -419,22 +491,22 @@ class Navigator(Node):
 
     def _publish_diagnostics(self) -> None:
         with self._lock:
-            active, pano = self._active, self._pano
+            active, panos = self._active, self._panos
         if self._policy is None:
             level, message = DiagnosticStatus.ERROR, self._policy_error
-        elif pano.rejection and pano.count == 0:
-            level, message = DiagnosticStatus.WARN, pano.rejection
+        elif panos.rejection and panos.count == 0:
+            level, message = DiagnosticStatus.WARN, panos.rejection
         elif active is not None:
             level, message = DiagnosticStatus.OK, f"navigating {active.goal_id}"
         else:
             level, message = DiagnosticStatus.OK, "idle"
         values = {
             "checkpoint": self._checkpoint, "device": self._device,
-            "instruction": active.instruction if active else "",
+            "instruction": for_log(active.instruction) if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
-            "robot_node": pano.node_id, "last_outcome": self._last_outcome,
+            "robot_node": panos.latest_node, "last_outcome": self._last_outcome,
             "map_server": "available" if self._edges.service_is_ready() else "not available",
-            "last_panorama_rejection": pano.rejection,
+            "last_panorama_rejection": panos.rejection,
         }
         status = DiagnosticStatus(level=level, name="crossmap: navigator", message=message,
                                   hardware_id=self.get_fully_qualified_name(),
@@ -467,8 +539,7 @@ _REASONS = {Result.REASON_STOPPED: "stopped", Result.REASON_STEP_LIMIT: "step li
             Result.REASON_ERROR: "error"}
 
 
-def _instruction_problem(text: str) -> str:
-    return "empty instruction" if not text.strip() else ""
+_EMPTY = "empty instruction (nothing but whitespace, control or zero-width characters):"
 
 
 def main(args: list[str] | None = None) -> int:

@@ -74,7 +74,7 @@ class Speaker(Node):
                 describer = PathDescriber.from_checkpoints(self._checkpoint, speaker_dir or None, device)
                 self.get_logger().info(f"speaker for CMT {self._checkpoint} on {device}, beam {self._beam}")
                 return describer, ""
-            except (OSError, ValueError, KeyError, RuntimeError) as error:
+            except Exception as error:  # any unreadable checkpoint: the node serves and says why
                 message = f"cannot load speaker for {self._checkpoint}: {error}"
         self.get_logger().error(message)
         return None, message

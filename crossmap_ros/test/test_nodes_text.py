@@ -1,0 +1,28 @@
+"""The navigator's instruction bound and log cutting (nodes/text.py): plain functions, no ROS."""
+
+from __future__ import annotations
+
+import pytest
+
+from crossmap_ros.nodes.text import LOG_CHARS, MAX_INSTRUCTION_CHARS, for_log, read_instruction
+
+
+@pytest.mark.parametrize("text", ["", "   ", "\t\n", "\u200b\u200c\u200d\ufeff", "\x01\x02\x7f", "\u2060 \x1b"])
+def test_invisible_instructions_are_empty(text: str) -> None:
+    assert read_instruction(text) == ""
+
+
+def test_cleaning_keeps_the_words() -> None:
+    assert read_instruction("  go\tto the\u200b kitchen\x07 now \n") == "go to the kitchen now"
+    assert read_instruction("gehe zur Küche, bitte") == "gehe zur Küche, bitte"
+
+
+def test_a_huge_instruction_is_cut_far_past_what_the_model_reads() -> None:
+    cleaned = read_instruction("walk past the sofa " * 55_000)
+    assert len(cleaned) <= MAX_INSTRUCTION_CHARS and cleaned.startswith("walk past the sofa walk")
+
+
+def test_log_text_is_cut_and_says_how_long_it_was() -> None:
+    assert for_log("short") == "'short'"
+    line = for_log("x" * 1_000_000)
+    assert len(line) < LOG_CHARS + 40 and line.endswith("(1000000 characters)")
