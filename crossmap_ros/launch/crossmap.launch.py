@@ -4,7 +4,7 @@
   ros2 launch crossmap_ros crossmap.launch.py world:=... checkpoint:=... namespace:=robot1 rviz:=true
 
 The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
-Any node that exits ends the launch, so the stack never runs half-started.
+Any node that exits ends the launch (exit code 1 when it failed), so the stack never runs half-started.
 """
 
 from pathlib import Path
@@ -12,6 +12,7 @@ from pathlib import Path
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
+from launch.events.process import ProcessExited
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -27,6 +28,15 @@ ARGUMENTS = {
     "params_file": (str(SHARE / "config" / "crossmap.yaml"), "parameter file (applied before the arguments)"),
     "rviz": ("false", "also start RViz with config/crossmap.rviz"),
 }
+STOPPED_BY_SIGNAL = (0, -2, -15)  # clean exit, SIGINT, SIGTERM: the launch itself is shutting down
+
+
+def _end_launch(event: ProcessExited, _context: LaunchContext) -> list[Shutdown]:
+    """Any node's exit ends the launch; a failed one raises, so `ros2 launch` exits 1 with the reason."""
+    if event.returncode not in STOPPED_BY_SIGNAL:
+        raise RuntimeError(f"{event.action.process_details['name']} exited with code {event.returncode}; "
+                           "the reason is in its log above")
+    return [Shutdown(reason=f"{event.action.process_details['name']} exited")]
 
 
 def _nodes(context: LaunchContext) -> list[Node]:
@@ -35,10 +45,9 @@ def _nodes(context: LaunchContext) -> list[Node]:
     if problems:
         raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
     overrides = {name: value[name] for name in ("world", "checkpoint", "speaker_checkpoint", "device")}
-    ends_launch = Shutdown(reason="a crossmap node exited; see its log above")
     nodes = [
         Node(package="crossmap_ros", executable=executable, name=name, namespace=value["namespace"],
-             output="screen", parameters=[value["params_file"], overrides], on_exit=ends_launch)
+             output="screen", parameters=[value["params_file"], overrides], on_exit=_end_launch)
         for executable, name in (("map_server", "topo_map_server"), ("navigator", "navigator"),
                                  ("speaker", "speaker"))
     ]

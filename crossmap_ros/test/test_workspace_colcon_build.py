@@ -13,27 +13,41 @@ import pytest
 
 from conftest import REPO_ROOT
 
-NODE_EXECUTABLES = ("map_server", "navigator", "speaker", "bringup", "crossmap")
+NODE_EXECUTABLES = ("map_server", "topo_map_server", "navigator", "speaker", "bringup", "crossmap")
+BASE_PATHS = [str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_ros")]
+
+
+def _colcon(verb: str, workspace: Path, *args: str) -> subprocess.CompletedProcess:
+    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
+    if colcon is None:
+        pytest.fail("colcon is not installed in the venv; run scripts/setup.sh")
+    env = dict(os.environ, CMAKE_PREFIX_PATH=sys.prefix, AMENT_PREFIX_PATH=sys.prefix)
+    command = [colcon, verb, "--base-paths", *BASE_PATHS, "--build-base", str(workspace / "build"),
+               "--install-base", str(workspace / "install"), *args]
+    return subprocess.run(command, cwd=workspace, env=env, capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")
 def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Build both packages once with colcon into a temporary workspace and return its install/."""
-    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
-    if colcon is None:
-        pytest.fail("colcon is not installed in the venv; run scripts/setup.sh")
     workspace = tmp_path_factory.mktemp("colcon_ws")
-    env = dict(os.environ, CMAKE_PREFIX_PATH=sys.prefix, AMENT_PREFIX_PATH=sys.prefix)
-    command = [
-        colcon, "build",
-        "--base-paths", str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_ros"),
-        "--build-base", str(workspace / "build"), "--install-base", str(workspace / "install"),
-        "--cmake-args", "-DBUILD_TESTING=OFF", f"-DPython3_EXECUTABLE={sys.executable}",
-    ]
-    result = subprocess.run(command, cwd=workspace, env=env, capture_output=True, text=True,
-                            timeout=600)
+    result = _colcon("build", workspace, "--cmake-args", "-DBUILD_TESTING=OFF",
+                     f"-DPython3_EXECUTABLE={sys.executable}")
     assert result.returncode == 0, f"colcon build failed:\n{result.stdout}\n{result.stderr}"
     return workspace / "install"
+
+
+def test_colcon_test_runs_pytest(colcon_install: Path) -> None:
+    """colcon picks pytest (not unittest, which finds 0 tests) and honours the package's config.
+
+    One small test file stands for the suite (`--pytest-args` narrows it), so this stays quick.
+    """
+    workspace = colcon_install.parent
+    result = _colcon("test", workspace, "--packages-select", "crossmap_ros", "--return-code-on-test-failure",
+                     "--event-handlers", "console_direct+", "--pytest-args", "test/test_world_geometry.py")
+    assert result.returncode == 0, f"colcon test failed:\n{result.stdout}\n{result.stderr}"
+    assert (workspace / "build" / "crossmap_ros" / "pytest.xml").is_file()
+    assert " passed" in result.stdout, result.stdout
 
 
 def test_node_executables_are_installed_for_ros2_run(colcon_install: Path) -> None:
@@ -47,6 +61,8 @@ def test_node_executables_are_installed_for_ros2_run(colcon_install: Path) -> No
 def test_share_files_and_ament_index_are_installed(colcon_install: Path) -> None:
     share = colcon_install / "crossmap_ros" / "share"
     assert (share / "crossmap_ros" / "package.xml").is_file()
+    for shipped in ("config/crossmap.yaml", "config/crossmap.rviz", "launch/crossmap.launch.py"):
+        assert (share / "crossmap_ros" / shipped).is_file(), shipped
     assert (share / "ament_index" / "resource_index" / "packages" / "crossmap_ros").is_file()
     interfaces_share = colcon_install / "crossmap_interfaces" / "share" / "crossmap_interfaces"
     assert (interfaces_share / "action" / "FollowInstruction.action").is_file()

@@ -1,0 +1,113 @@
+"""REP 103 headings at the ROS boundary, devices that do not exist, launches that cannot work.
+
+The heading conversion is the one place where the core's R2R convention (clockwise from +y) meets
+REP 103 yaw (counter-clockwise from +x); the node tests check that every interface speaks yaw.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from test_nodes_support import tiny_world, write_checkpoint  # noqa: E402,F401  (fixtures are used by name)
+
+from crossmap_ros.nodes.common import device_problem, r2r_heading, ros_yaw  # noqa: E402
+from crossmap_ros.nodes.launching import launch_problems  # noqa: E402
+from crossmap_ros.world.graph import NavGraph  # noqa: E402
+
+# (R2R heading, REP 103 yaw): facing +y, +x, -y, -x.
+PAIRS = [(0.0, math.pi / 2), (math.pi / 2, 0.0), (math.pi, -math.pi / 2), (3 * math.pi / 2, math.pi)]
+
+
+@pytest.mark.parametrize("heading, yaw", PAIRS)
+def test_known_directions(heading: float, yaw: float) -> None:
+    assert math.isclose(ros_yaw(heading), yaw, abs_tol=1e-12)
+    assert math.isclose(r2r_heading(yaw), heading, abs_tol=1e-12)
+
+
+def test_round_trip_and_ranges() -> None:
+    for k in range(-40, 41):
+        heading = k * 0.37
+        yaw = ros_yaw(heading)
+        assert -math.pi < yaw <= math.pi
+        back = r2r_heading(yaw)
+        assert 0.0 <= back < 2 * math.pi
+        assert math.isclose(math.cos(back), math.cos(heading), abs_tol=1e-9)
+        assert math.isclose(math.sin(back), math.sin(heading), abs_tol=1e-9)
+
+
+def test_the_core_heading_of_an_edge_becomes_its_yaw() -> None:
+    """An edge towards +x has R2R heading pi/2 in the world code and yaw 0 on the interfaces."""
+    import networkx as nx
+    import numpy as np
+
+    nx_graph = nx.Graph()
+    for vp, xyz in {"o": (0.0, 0.0, 1.5), "x": (1.0, 0.0, 1.5), "y": (0.0, 1.0, 1.5)}.items():
+        nx_graph.add_node(vp, position=np.array(xyz), height=1.5)
+    nx_graph.add_edges_from([("o", "x"), ("o", "y")])
+    graph = NavGraph("s", nx_graph)
+    (to_x, _, _), (to_y, _, _) = graph.relative("o", "x"), graph.relative("o", "y")
+    assert math.isclose(ros_yaw(to_x), 0.0, abs_tol=1e-9)
+    assert math.isclose(ros_yaw(to_y), math.pi / 2, abs_tol=1e-9)
+
+
+def test_device_problems() -> None:
+    import torch
+
+    assert device_problem("cpu") == ""
+    assert "not a torch device" in device_problem("gpu")
+    assert "only cpu and cuda" in device_problem("meta")
+    if not torch.cuda.is_available():
+        assert "not available" in device_problem("cuda")
+    assert "not available" in device_problem(f"cuda:{torch.cuda.device_count() + 3}")
+
+
+@pytest.mark.parametrize("node", ["navigator", "speaker"])
+def test_unavailable_device_is_a_clean_exit_with_the_reason(node: str, tiny_world, tmp_path) -> None:
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("a CUDA device is available here")
+    cmt = write_checkpoint(tmp_path / "cmt")
+    command = [sys.executable, "-P", "-m", f"crossmap_ros.nodes.{node}", "--ros-args",
+               "-p", "device:=cuda", "-p", f"checkpoint:={cmt}", "-p", f"world:={tiny_world}"]
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    assert f"[FATAL] {node}: device 'cuda' is not available" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_launch_problems(tiny_world: Path, tmp_path: Path) -> None:
+    cmt = write_checkpoint(tmp_path / "cmt")
+    assert launch_problems(str(tiny_world), str(cmt)) == []
+    assert launch_problems("", "") == [
+        "world:=DIR is required (a world directory, e.g. from `crossmap world make`)",
+        "checkpoint:=DIR is required (a CMT checkpoint directory)",
+    ]
+    (problem,) = launch_problems("/nonexistent", str(cmt))
+    assert "'/nonexistent' is not a world directory" in problem
+    (problem,) = launch_problems(str(tiny_world), str(tmp_path))
+    assert "is not a checkpoint directory" in problem
+
+
+def test_launch_with_a_missing_world_fails_before_any_node_starts() -> None:
+    """Only where launch_ros is installed (a ROS install; PyPI has no launch)."""
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed (PyPI has no ROS launch)")
+    from launch import LaunchDescription, LaunchService
+    from launch.actions import IncludeLaunchDescription
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+
+    launch_file = Path(__file__).resolve().parents[1] / "launch" / "crossmap.launch.py"
+    service = LaunchService()
+    service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(str(launch_file)),
+        launch_arguments={"world": "/nonexistent", "checkpoint": "/nonexistent"}.items())]))
+    assert service.run() == 1
