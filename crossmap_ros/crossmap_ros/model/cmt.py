@@ -83,16 +83,22 @@ class NavOutput:
 
 @dataclass
 class TextMemory:
-    """Instruction states after the first (view-independent) self-attention, reused every step."""
+    """What depends on the instruction alone, computed once per episode and reused every step:
+    the word states after layer 1's self-attention, their layer-1 cross-attention queries (of
+    [CLS] only when layer 1 is the last layer) and their keys/values for the views' layer-1
+    cross-attention."""
 
     states: torch.Tensor  # (B, L, D)
     mask: torch.Tensor  # (B, L) bool
     env_mask: torch.Tensor | None  # (B, F) environment-dropout scale, None in eval
+    queries: torch.Tensor  # (B, H, L or 1, D/H)
+    memory: KeyValue  # (B, H, L, D/H) each
 
     def select(self, index: torch.Tensor) -> TextMemory:
-        """Rows `index` (e.g. the episodes still running)."""
+        """Rows `index` (e.g. the episodes still running, or the episode of each step)."""
         env = None if self.env_mask is None else self.env_mask[index]
-        return TextMemory(self.states[index], self.mask[index], env)
+        memory = (self.memory[0][index], self.memory[1][index])
+        return TextMemory(self.states[index], self.mask[index], env, self.queries[index], memory)
 
 
 @dataclass
@@ -115,7 +121,7 @@ def apply_env_mask(x: torch.Tensor, env: torch.Tensor | None, view_dim: int) -> 
     Shared by the CMT and the Seq2Seq baseline, so both see the same environment dropout."""
     if env is None:
         return x
-    env = env.view(env.shape[0], *([1] * (x.dim() - 2)), view_dim)
+    env = env.to(x.dtype).view(env.shape[0], *([1] * (x.dim() - 2)), view_dim)
     return torch.cat([x[..., :view_dim] * env, x[..., view_dim:]], dim=-1)
 
 
@@ -163,28 +169,44 @@ class CrossMapTransformer(nn.Module):
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> TextMemory:
         """Embed the instruction and run layer 1's self-attention (it does not see the views)."""
         mask = attention_mask.bool()
-        states = self.lang_layers[0].self_attend(self.words(input_ids), key_mask(mask))
+        first_lang, first_vis = self.lang_layers[0], self.vis_layers[0]
+        states = first_lang.self_attend(self.words(input_ids), key_mask(mask))
+        queries = first_lang.cross_queries(states[:, :1] if self.config.layers == 1 else states)
         env = None
         if self.training and self.config.env_dropout > 0:
             keep = 1.0 - self.config.env_dropout
             shape = (input_ids.shape[0], self.config.view_dim)
             env = torch.bernoulli(torch.full(shape, keep, device=states.device)) / keep
-        return TextMemory(states, mask, env)
+        return TextMemory(states, mask, env, queries, first_vis.cross_memory(states))
 
     def _encode_step(
         self, text: TextMemory, views: torch.Tensor, view_angles: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """N step contexts -> (h_l0, h_v0), each (N, D): co-attention between words and views."""
+        """N step contexts -> (h_l0, h_v0), each (N, D): co-attention between words and views.
+
+        Layer i: self-attention in each modality (layer 1's over the words is in `text`), then
+        each attends to the other's self-attended states, then feed-forward. Only the [CLS]
+        outputs of the last layer are read, so its cross-attention and feed-forward run for
+        [CLS] alone (its self-attention still runs over all tokens: they are the memory)."""
         n = views.shape[0]
         v = self.view_in(torch.cat([views, view_angles], dim=-1))
         v = self.drop(torch.cat([self.view_cls.expand(n, 1, -1), v], dim=1))
         tmask = key_mask(text.mask)
         lang = text.states
+        last = self.config.layers - 1
         for i, (lang_layer, vis_layer) in enumerate(zip(self.lang_layers, self.vis_layers)):
-            if i > 0:
-                lang = lang_layer.self_attend(lang, tmask)
             v = vis_layer.self_attend(v, None)
-            lang, v = lang_layer.cross_attend(lang, v, None), vis_layer.cross_attend(v, lang, tmask)
+            if i == 0:
+                lang_queries, lang_memory = text.queries, text.memory
+            else:
+                lang = lang_layer.self_attend(lang, tmask)
+                lang_queries = lang_layer.cross_queries(lang[:, :1] if i == last else lang)
+                lang_memory = vis_layer.cross_memory(lang)
+            lang_in, v_in = (lang[:, :1], v[:, :1]) if i == last else (lang, v)
+            lang, v = (
+                lang_layer.cross_from(lang_in, lang_queries, lang_layer.cross_memory(v), None),
+                vis_layer.cross_from(v_in, vis_layer.cross_queries(v_in), lang_memory, tmask),
+            )
         return self.lang_ln(lang[:, 0]), self.vis_ln(v[:, 0])
 
     def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
@@ -223,8 +245,9 @@ class CrossMapTransformer(nn.Module):
 
         bi, ti = batch.step_mask.bool().nonzero(as_tuple=True)
         h_l, h_v = self._encode_step(text.select(bi), views[bi, ti], batch.view_angles[bi, ti])
-        context = h_l.new_zeros(b, t, 2 * self.config.hidden)
-        context[bi, ti] = torch.cat([h_l, h_v], dim=-1)
+        valid_context = torch.cat([h_l, h_v], dim=-1)
+        context = valid_context.new_zeros(b * t, valid_context.shape[-1])
+        context = context.index_copy(0, bi * t + ti, valid_context).view(b, t, -1)
 
         causal = causal_mask(t, views.device)
         x = self._action_tokens(actions, 0, mask_actions)

@@ -41,15 +41,29 @@ class Attention(nn.Module):
         mask: torch.Tensor | None = None,
         past: KeyValue | None = None,
     ) -> tuple[torch.Tensor, KeyValue]:
-        b, s, d = x.shape
-        q = self._split(self.query(x))
-        k, v = (self._split(t) for t in self.key_value(x if memory is None else memory).chunk(2, -1))
+        k, v = self.keys_values(x if memory is None else memory)
         if past is not None:
             k, v = torch.cat([past[0], k], dim=2), torch.cat([past[1], v], dim=2)
+        return self.attend(self.queries(x), (k, v), mask), (k, v)
+
+    # The three stages, separately, so a caller can compute queries or keys/values once and
+    # reuse them (the CMT does so for everything that depends only on the instruction).
+    def queries(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, S, D) -> (B, H, S, D/H)."""
+        return self._split(self.query(x))
+
+    def keys_values(self, memory: torch.Tensor) -> KeyValue:
+        """(B, S, D) -> keys and values, each (B, H, S, D/H)."""
+        k, v = self.key_value(memory).chunk(2, -1)
+        return self._split(k), self._split(v)
+
+    def attend(self, q: torch.Tensor, kv: KeyValue, mask: torch.Tensor | None) -> torch.Tensor:
+        """Attention of queries (B, H, S, D/H) over `kv`, projected back to (B, S, D)."""
+        b, h, s, e = q.shape
         y = F.scaled_dot_product_attention(
-            q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
+            q, kv[0], kv[1], attn_mask=mask, dropout_p=self.dropout if self.training else 0.0
         )
-        return self.drop(self.out(y.transpose(1, 2).reshape(b, s, d))), (k, v)
+        return self.drop(self.out(y.transpose(1, 2).reshape(b, s, h * e)))
 
 
 class FeedForward(nn.Module):
@@ -86,8 +100,9 @@ class SelfBlock(nn.Module):
 class CrossModalBlock(nn.Module):
     """Self-attention within a modality, then cross-attention to the other, then feed-forward.
 
-    Split into `self_attend` and `cross_attend` so the CMT can run the view-independent first
-    self-attention over the instruction once per episode instead of once per step.
+    Split into `self_attend` and `cross_attend` (and that into queries, memory and the rest) so
+    the CMT can compute what depends only on the instruction once per episode, not once per
+    step, and run the last layer's cross-attention and feed-forward for the [CLS] token alone.
     """
 
     def __init__(self, hidden: int, heads: int, ff_dim: int, dropout: float) -> None:
@@ -106,7 +121,20 @@ class CrossModalBlock(nn.Module):
     def cross_attend(
         self, x: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor | None
     ) -> torch.Tensor:
-        x = x + self.cross_attn(self.ln_cross(x), self.ln_memory(memory), mask=memory_mask)[0]
+        return self.cross_from(x, self.cross_queries(x), self.cross_memory(memory), memory_mask)
+
+    def cross_queries(self, x: torch.Tensor) -> torch.Tensor:
+        return self.cross_attn.queries(self.ln_cross(x))
+
+    def cross_memory(self, memory: torch.Tensor) -> KeyValue:
+        return self.cross_attn.keys_values(self.ln_memory(memory))
+
+    def cross_from(
+        self, x: torch.Tensor, queries: torch.Tensor, memory: KeyValue,
+        memory_mask: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """`cross_attend` from precomputed queries (of x) and memory keys/values."""
+        x = x + self.cross_attn.attend(queries, memory, memory_mask)
         return x + self.ff(self.ln_ff(x))
 
 

@@ -19,7 +19,8 @@ from crossmap_ros.train.rollout import rollout
 
 
 def _masked_ce(logits: torch.Tensor, targets: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    return F.cross_entropy(logits[valid], targets[valid])
+    """In fp32 whatever precision produced the logits (the loss is never low-precision)."""
+    return F.cross_entropy(logits[valid].float(), targets[valid])
 
 
 def action_loss(model: nn.Module, rec: StepRecord, data: InstructionDataset, rows: np.ndarray,

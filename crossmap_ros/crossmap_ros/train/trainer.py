@@ -23,10 +23,12 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.precision import autocast, grad_scaler
 from crossmap_ros.train import distributed as dist_utils
 from crossmap_ros.train.checkpointing import has_state, load_policy, load_state, save_policy, save_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, CsvLog, plot_curves
+from crossmap_ros.train.augment import augment_dataset, for_update
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories, score
@@ -87,6 +89,8 @@ class Trainer:
             split: InstructionDataset.build(self.world.split(split), tokenizer, options.ablation)
             for split in ("train", *VAL_SPLITS) if split in self.world.splits
         }
+        self.data["train"] = augment_dataset(self.data["train"], tokenizer, config.language_augment,
+                                             config.seed, options.ablation)
         blind = options.ablation == "no_vision"
         self.env = NavEnv(self.tables, config.max_steps, blind)
         torch.manual_seed(config.seed)  # identical initial weights on every rank
@@ -97,6 +101,7 @@ class Trainer:
         params = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.Adam(params, lr=config.lr, betas=config.betas,
                                           weight_decay=config.weight_decay)
+        self.scaler = grad_scaler(config.precision, device)
         self.update = 0
         self.train_seconds = 0.0
         self.best = -1.0
@@ -196,24 +201,26 @@ class Trainer:
 
     def _train_step(self) -> tuple[float, str]:
         c, info = self.config, self.info
-        data = self.data["train"]
+        data = for_update(self.data["train"], self.update)
         rows = epoch_batches(len(data), c.batch_size * info.world_size, self.update, c.seed)
         rows = rows[info.rank * c.batch_size : (info.rank + 1) * c.batch_size]
-        if self.update < c.pretrain_updates:
-            phase = "pretrain"
-            loss = pretrain_loss(self.model, self.env, data, rows, self.device, c.mask_prob,
-                                 c.mask_weight, self.generator)
-        else:
-            phase = "finetune"
-            loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator,
-                                 c.finetune_teacher_weight, c.mask_prob, c.mask_weight,
-                                 c.finetune_teacher_mix)
+        phase = "pretrain" if self.update < c.pretrain_updates else "finetune"
+        with autocast(c.precision, self.device):
+            if phase == "pretrain":
+                loss = pretrain_loss(self.model, self.env, data, rows, self.device, c.mask_prob,
+                                     c.mask_weight, self.generator)
+            else:
+                loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator,
+                                     c.finetune_teacher_weight, c.mask_prob, c.mask_weight,
+                                     c.finetune_teacher_mix)
         self.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
+        self.scaler.scale(loss).backward()
         dist_utils.average_gradients(self.model, info)
+        self.scaler.unscale_(self.optimizer)
         if c.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(self.model.parameters(), c.grad_clip)
-        self.optimizer.step()
+        self.scaler.step(self.optimizer)
+        self.scaler.update()
         return float(loss.item()), phase
 
     # ----- evaluation --------------------------------------------------------------------
@@ -221,8 +228,9 @@ class Trainer:
         """Greedy metrics (and trajectories) per split; every rank takes part."""
         out = {}
         for split, split_rows in rows.items():
-            trajectories = policy_trajectories(model, self.env, self.data[split], self.device,
-                                               self.config.eval_batch_size, split_rows, self.info)
+            with autocast(self.config.precision, self.device):
+                trajectories = policy_trajectories(model, self.env, self.data[split], self.device,
+                                                   self.config.eval_batch_size, split_rows, self.info)
             summary, _ = score(self.world, split, trajectories)
             out[split] = {"metrics": summary, "trajectories": trajectories}
         return out
