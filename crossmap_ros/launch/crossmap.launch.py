@@ -27,7 +27,10 @@ ARGUMENTS = {
     "namespace": ("", "namespace of every node, topic, service and action (e.g. robot1)"),
     "params_file": (str(SHARE / "config" / "crossmap.yaml"), "parameter file (applied before the arguments)"),
     "rviz": ("false", "also start RViz with config/crossmap.rviz"),
+    "dds_profile": (str(SHARE / "config" / "fastdds_localhost.xml"),
+                    "Fast DDS profile of the nodes (default: 127.0.0.1 only); empty: the environment's"),
 }
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")  # Fast DDS 2.x, 3.x
 STOPPED_BY_SIGNAL = (0, -2, -15)  # clean exit, SIGINT, SIGTERM: the launch itself is shutting down
 
 
@@ -45,9 +48,11 @@ def _nodes(context: LaunchContext) -> list[Node]:
     if problems:
         raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
     overrides = {name: value[name] for name in ("world", "checkpoint", "speaker_checkpoint", "device")}
+    dds = {variable: value["dds_profile"] for variable in PROFILE_VARIABLES} if value["dds_profile"] else {}
     nodes = [
         Node(package="crossmap_ros", executable=executable, name=name, namespace=value["namespace"],
-             output="screen", parameters=[value["params_file"], overrides], on_exit=_end_launch)
+             output="screen", parameters=[value["params_file"], overrides], additional_env=dds,
+             on_exit=_end_launch)
         for executable, name in (("map_server", "topo_map_server"), ("navigator", "navigator"),
                                  ("speaker", "speaker"))
     ]

@@ -1,7 +1,8 @@
 """Shared test fixtures: real-data location, and an isolated ROS domain for every test run.
 
-Every ROS process started by a test inherits localhost-only discovery and a ROS_DOMAIN_ID chosen
-for this run, so two test runs on one machine never see each other's nodes.
+Every ROS process started by a test inherits localhost-only discovery, the loopback-only Fast DDS
+profile (config/fastdds_localhost.xml) and a ROS_DOMAIN_ID chosen for this run, so two test runs
+on one machine never see each other's nodes and nothing off the machine sees them.
 """
 
 from __future__ import annotations
@@ -21,7 +22,11 @@ def _pick_domain_id() -> int:
     return random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little")).randint(1, 101)
 
 
+LOOPBACK_PROFILE = str(REPO_ROOT / "crossmap_ros" / "config" / "fastdds_localhost.xml")
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# Fast DDS binds to 127.0.0.1 only (2.x reads the first name, 3.x the second).
+os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = LOOPBACK_PROFILE
 os.environ.setdefault("ROS_DOMAIN_ID", str(_pick_domain_id()))
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
