@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from crossmap_ros.model.config import MAX_TOKENS
+from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
 from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.train.dbt_cli import add_dbt_arguments
@@ -54,9 +54,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
     parser.add_argument("--checkpoint-every", type=int)
     parser.add_argument("--seed", type=int)
+    parser.add_argument("--language-augment", type=_probability,
+                        help="probability of a spoken-style rewrite of each training instruction (train/augment.py)")
     parser.add_argument("--max-minutes", type=float, help="stop cleanly after this much training time")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out (its config is kept)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, mps ...")
+    parser.add_argument("--precision", choices=PRECISIONS,
+                        help="fp32, bf16 (autocast; the default) or fp16 (CUDA only); weights stay fp32")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process (1 is fastest here)")
     parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
@@ -79,7 +83,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 _OVERRIDES = ("updates", "pretrain_updates", "finetune_teacher_weight", "finetune_teacher_mix", "batch_size", "lr", "eval_every", "eval_episodes",
-              "checkpoint_every", "seed")
+              "checkpoint_every", "seed", "precision", "language_augment")
 
 
 def _count_instructions(world: Path) -> int:

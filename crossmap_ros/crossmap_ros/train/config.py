@@ -9,7 +9,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from crossmap_ros.model.config import CMTConfig, Seq2SeqConfig
+from crossmap_ros.model.config import PRECISIONS, CMTConfig, Seq2SeqConfig
 
 if TYPE_CHECKING:
     from torch import nn
@@ -60,6 +60,12 @@ class TrainConfig:
     select_metric: str = "SR"
     """val_unseen metric that picks the best checkpoint (SR or SPL)."""
     seed: int = 0
+    precision: str = "bf16"
+    """`fp32`, `bf16` (autocast; the measured fastest on these CPUs at equal quality,
+    docs/RESULTS.md) or `fp16` (CUDA only); master weights, optimizer and loss stay fp32."""
+    language_augment: float = 0.0
+    """Probability that a training instruction is replaced by a spoken-style rewrite (train/augment.py,
+    whose vocabulary the robustness evaluation never uses); 0: off."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -70,6 +76,8 @@ class TrainConfig:
                      "log_every", "max_steps"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"train config: {name} must be > 0, got {getattr(self, name)}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"train config: precision must be one of {PRECISIONS}, got {self.precision!r}")
         for name in ("pretrain_updates", "eval_episodes"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train config: {name} must be >= 0, got {getattr(self, name)}")
@@ -87,10 +95,12 @@ PRESETS: dict[str, TrainConfig] = {
         model_size="tiny", batch_size=8, updates=20, pretrain_updates=10, max_steps=10,
         eval_every=10, eval_episodes=16, checkpoint_every=5, log_every=1,
     ),
-    # The recipe of docs/RESULTS.md: pre-training only (sampled fine-tuning unlearned STOP there),
-    # 3000 updates = about 55 min of one core for the CMT.
-    "small": TrainConfig(model_size="small", batch_size=32, updates=3000, pretrain_updates=3000,
-                         eval_every=200, eval_episodes=400, finetune_teacher_weight=1.0),
+    # The recipe of docs/RESULTS.md: 3000 updates of pre-training, then DAgger-style fine-tuning
+    # (half the rollout steps follow the teacher, teacher loss mixed in), which keeps STOP where
+    # plain sampling unlearned it.
+    "small": TrainConfig(model_size="small", batch_size=32, updates=5000, pretrain_updates=3000,
+                         eval_every=200, eval_episodes=400, finetune_teacher_weight=1.0,
+                         finetune_teacher_mix=0.5),
     "paper": TrainConfig(model_size="paper", batch_size=50, updates=30000, pretrain_updates=10000,
                          betas=(0.99, 0.9)),
 }
