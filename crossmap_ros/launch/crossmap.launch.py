@@ -1,7 +1,7 @@
 """Launch topo_map_server, navigator and speaker (and RViz with rviz:=true), optionally in a namespace.
 
-  ros2 launch crossmap_ros crossmap.launch.py world:=/path/to/world checkpoint:=/path/to/cmt
-  ros2 launch crossmap_ros crossmap.launch.py world:=... checkpoint:=... namespace:=robot1 rviz:=true
+  ros2 launch crossmap_ros crossmap.launch.py world:=/path/to/world [checkpoint:=/path/to/cmt]
+  ros2 launch crossmap_ros crossmap.launch.py world:=... namespace:=robot1 rviz:=true
 
 The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
 Any node that exits ends the launch (exit code 1 when it failed), so the stack never runs half-started.
@@ -21,7 +21,7 @@ from crossmap_ros.nodes.launching import launch_problems
 SHARE = Path(get_package_share_directory("crossmap_ros"))
 ARGUMENTS = {
     "world": ("", "world directory (world.json, connectivity/, features/)"),
-    "checkpoint": ("", "CMT checkpoint directory (with speaker/ for the CMS)"),
+    "checkpoint": ("", "CMT checkpoint directory (with speaker/ for the CMS); empty: the shipped model"),
     "speaker_checkpoint": ("", "CMS checkpoint directory; empty: <checkpoint>/speaker"),
     "device": ("cpu", "torch device: cpu, cuda, cuda:N"),
     "namespace": ("", "namespace of every node, topic, service and action (e.g. robot1)"),

@@ -85,13 +85,19 @@ def test_unavailable_device_is_a_clean_exit_with_the_reason(node: str, tiny_worl
     assert "Traceback" not in result.stderr
 
 
-def test_launch_problems(tiny_world: Path, tmp_path: Path) -> None:
+def test_launch_problems(tiny_world: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     cmt = write_checkpoint(tmp_path / "cmt")
     assert launch_problems(str(tiny_world), str(cmt)) == []
-    assert launch_problems("", "") == [
-        "world:=DIR is required (a world directory, e.g. from `crossmap world make`)",
-        "checkpoint:=DIR is required (a CMT checkpoint directory)",
-    ]
+    monkeypatch.setenv("CROSSMAP_MODEL_DIR", str(tmp_path / "no_model"))  # nothing shipped there
+    world_needed, checkpoint_needed = launch_problems("", "")
+    assert world_needed == "world:=DIR is required (a world directory, e.g. from `crossmap world make`)"
+    assert checkpoint_needed.startswith("checkpoint:=DIR is required: no shipped model in")
+    shipped = tmp_path / "shipped"
+    for part in ("cmt", "speaker"):
+        (shipped / part).mkdir(parents=True)
+        (shipped / part / "config.json").write_text("{}")
+    monkeypatch.setenv("CROSSMAP_MODEL_DIR", str(shipped))
+    assert launch_problems(str(tiny_world), "") == []  # an empty checkpoint is the shipped model
     (problem,) = launch_problems("/nonexistent", str(cmt))
     assert "'/nonexistent' is not a world directory" in problem
     (problem,) = launch_problems(str(tiny_world), str(tmp_path))

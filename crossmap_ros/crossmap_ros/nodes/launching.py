@@ -55,15 +55,20 @@ def launch_problems(world: str, checkpoint: str) -> list[str]:
     """Why a launch with this world and CMT checkpoint cannot work (empty when it can).
 
     Checked before any node starts, so a wrong path fails the whole launch with its reason
-    instead of leaving some nodes running.
+    instead of leaving some nodes running. An empty checkpoint means the shipped model.
     """
+    from crossmap_ros.model.shipped import ShippedModelMissing, shipped_model_dir
+
     problems = []
     if not world:
         problems.append("world:=DIR is required (a world directory, e.g. from `crossmap world make`)")
     elif not (Path(world).expanduser() / "world.json").is_file():
         problems.append(f"world {world!r} is not a world directory (no world.json)")
     if not checkpoint:
-        problems.append("checkpoint:=DIR is required (a CMT checkpoint directory)")
+        try:
+            shipped_model_dir()
+        except ShippedModelMissing as missing:
+            problems.append(f"checkpoint:=DIR is required: {missing}")
     elif not (Path(checkpoint).expanduser() / "config.json").is_file():
         problems.append(f"checkpoint {checkpoint!r} is not a checkpoint directory (no config.json)")
     return problems
