@@ -1,8 +1,8 @@
 """bringup: map_server, navigator and speaker in one process on one MultiThreadedExecutor.
 
 For a robot or a quick try without three terminals; the demo and the tests run the nodes as
-separate processes instead. Parameters come from one file with a section per node (and `/**`
-for the shared ones), e.g. `bringup --ros-args --params-file config/crossmap.yaml -p world:=DIR`.
+separate processes instead. Each node takes the parameters it declares from the shared ones, e.g.
+`ros2 run crossmap_ros bringup --ros-args -p world:=DIR -p checkpoint:=DIR` (or `-r __ns:=/robot1`).
 """
 
 from __future__ import annotations
