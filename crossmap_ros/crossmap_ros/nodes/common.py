@@ -14,13 +14,15 @@ QoS choices (one place, so publishers and subscribers cannot disagree):
 
 from __future__ import annotations
 
+import logging
 import math
+import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -168,7 +170,19 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
+    if stop.requested.is_set():
+        _exit_at_once(0)
     return 0
+
+
+def _exit_at_once(code: int) -> NoReturn:
+    """End a signalled process now: the nodes are closed and the context is shut down, but Python's
+    own finalization (torch, transformers) takes 2 to 3 s on a loaded machine, past the 2 s an
+    operator or a launch file waits."""
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 _SIGNAL_POLL_S = 0.1  # the main thread looks at the stop flag this often (Python runs handlers there)
