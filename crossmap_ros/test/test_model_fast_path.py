@@ -80,3 +80,15 @@ def test_unknown_or_unavailable_precision_is_refused() -> None:
         check_precision("int4", "cpu")
     with pytest.raises(ValueError, match="fp16 needs a CUDA device"):
         check_precision("fp16", "cpu")
+
+
+def test_trailing_padding_columns_change_nothing() -> None:
+    """A batch padded to 42 tokens and the same batch cut to its longest instruction agree."""
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, _ = random_batch()
+    longest = int(batch.attention_mask.sum(1).max())
+    cut = type(batch)(**{**vars(batch), "input_ids": batch.input_ids[:, :longest],
+                         "attention_mask": batch.attention_mask[:, :longest]})
+    assert model.encode_text(batch.input_ids, batch.attention_mask).states.shape[1] == longest
+    valid = batch.step_mask
+    torch.testing.assert_close(model(batch).logits[valid], model(cut).logits[valid], atol=1e-6, rtol=0)

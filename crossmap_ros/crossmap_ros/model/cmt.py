@@ -167,8 +167,15 @@ class CrossMapTransformer(nn.Module):
 
     # ----- encoders -------------------------------------------------------------------------
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> TextMemory:
-        """Embed the instruction and run layer 1's self-attention (it does not see the views)."""
+        """Embed the instruction and run layer 1's self-attention (it does not see the views).
+
+        Columns that are padding in every row are dropped first: no query reads them and every
+        key mask hides them, so the outputs are unchanged and a short spoken command costs
+        a fraction of a 42-token one at every step."""
         mask = attention_mask.bool()
+        used = mask.any(dim=0).nonzero()
+        length = int(used.max()) + 1 if len(used) else 1
+        input_ids, mask = input_ids[:, :length], mask[:, :length]
         first_lang, first_vis = self.lang_layers[0], self.vis_layers[0]
         states = first_lang.self_attend(self.words(input_ids), key_mask(mask))
         queries = first_lang.cross_queries(states[:, :1] if self.config.layers == 1 else states)
