@@ -1,0 +1,224 @@
+"""Reliability benchmark of the ROS 2 nodes (not a test): soak, request bursts, SIGTERM trials.
+
+  soak        : `--episodes` goals (reset the robot to an episode's start, follow its instruction)
+                against one map_server + navigator; the navigator's RSS is sampled every 100
+                episodes and its least-squares slope reported in MiB per 100 episodes (target:
+                at most 0.1 over 2000 episodes, the issue-16 bar). The first 100 episodes are
+                warm-up (allocator and caches settle) and are not in the slope.
+  bursts      : 50 concurrent /describe_path calls and 20 concurrent goals from one client; every
+                call must be answered and every goal accepted, refused or ended by the pre-emption
+                rule (the newest runs, the others end PREEMPTED).
+  SIGTERM     : `--trials` times: a fresh navigator, a goal whose run lasts seconds, SIGTERM after a
+                random delay; the exit code and time (target 0, under 2 s) and whether the goal's
+                result reached the client.
+
+    .venv/bin/python bench/bench_reliability.py [--episodes 2000] [--trials 20] [--world DIR] [--checkpoint DIR]
+
+World and checkpoint as bench/bench_nodes.py chooses them (demo cache, else a small generated
+world and an untrained small CMT); an untrained tiny speaker is added when the checkpoint has none.
+Every process is localhost-only with the loopback Fast DDS profile and its own ROS_DOMAIN_ID.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bench_nodes import _machine, _prepare
+
+REPO = Path(__file__).resolve().parents[1]
+PROFILE = REPO / "crossmap_ros" / "config" / "fastdds_localhost.xml"
+SAMPLE_EVERY = 100
+WARMUP = 100
+
+
+def _rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+def _slope(xs: list[float], ys: list[float]) -> float:
+    """Least-squares slope of ys over xs (0 with fewer than two points)."""
+    if len(xs) < 2:
+        return 0.0
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    var = sum((x - mx) ** 2 for x in xs)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / var if var else 0.0
+
+
+def _wait_all(futures: list, timeout_s: float) -> int:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not all(f.done() for f in futures):
+        time.sleep(0.05)
+    return sum(f.done() for f in futures)
+
+
+def _soak(client, navigator, episodes: list, count: int, max_steps: int) -> dict:
+    from crossmap_ros.nodes.common import ros_yaw
+
+    reasons: dict[int, int] = {}
+    failures, samples = 0, []
+    start = time.monotonic()
+    for i in range(count):
+        episode = episodes[i % len(episodes)]
+        if not client.reset_robot(episode.path[0], episode.scan, ros_yaw(episode.heading)).success:
+            failures += 1
+            continue
+        try:
+            result = client.follow(episode.instructions[0], max_steps=max_steps, timeout_s=60)
+        except TimeoutError:
+            result = None
+        if result is None:
+            failures += 1
+        else:
+            reasons[result.reason] = reasons.get(result.reason, 0) + 1
+        if (i + 1) % SAMPLE_EVERY == 0:
+            samples.append((i + 1, _rss_mib(navigator.process.pid)))
+    elapsed = time.monotonic() - start
+    measured = [(n, rss) for n, rss in samples if n > WARMUP]
+    slope = _slope([n / 100.0 for n, _ in measured], [rss for _, rss in measured])
+    return {"episodes": count, "failures": failures, "reasons": reasons, "samples": samples,
+            "slope": slope, "seconds": elapsed}
+
+
+def _bursts(client, describe_path: list[str]) -> dict:
+    from crossmap_interfaces.action import FollowInstruction
+    from crossmap_interfaces.srv import DescribePath
+
+    calls = [client._describe.call_async(DescribePath.Request(path=describe_path)) for _ in range(50)]
+    described = _wait_all(calls, 120)
+    sent = [client._follow.send_goal_async(FollowInstruction.Goal(instruction=f"walk ahead {i}", max_steps=2))
+            for i in range(20)]
+    responded = _wait_all(sent, 60)
+    handles = [f.result() for f in sent if f.done()]
+    accepted = [h for h in handles if h.accepted]
+    results = [h.get_result_async() for h in accepted]
+    _wait_all(results, 120)
+    reasons = [f.result().result.reason for f in results if f.done()]
+    return {"described": described, "described_ok": sum(f.result().success for f in calls if f.done()),
+            "responded": responded, "accepted": len(accepted), "results": len(reasons),
+            "preempted": reasons.count(FollowInstruction.Result.REASON_PREEMPTED)}
+
+
+def _sigterm_trials(client, common: dict, trials: int, scratch: Path, rng: random.Random) -> dict:
+    from crossmap_ros.nodes.launching import NodeProcess
+
+    exits, answered, codes = [], 0, []
+    for trial in range(trials):
+        navigator = NodeProcess("navigator", {**common, "max_steps": 12}, log_path=scratch / f"sigterm-{trial}.log")
+        client.wait_until_ready(timeout_s=180, speaker=False)
+        handle = client.send_goal("keep walking through the house")
+        result = handle.get_result_async() if handle.accepted else None
+        time.sleep(rng.uniform(0.0, 2.0))
+        start = time.monotonic()
+        os.killpg(navigator.process.pid, signal.SIGTERM)
+        try:
+            codes.append(navigator.process.wait(timeout=10))
+        except subprocess.TimeoutExpired:
+            codes.append(None)
+        exits.append(time.monotonic() - start)
+        navigator.stop()
+        if result is not None and _wait_all([result], 3.0):
+            answered += 1
+    return {"trials": trials, "clean": sum(c == 0 for c in codes), "max_exit": max(exits),
+            "under_2s": sum(e < 2.0 for e in exits), "answered": answered}
+
+
+def _speaker_for(checkpoint: Path, scratch: Path) -> tuple[Path, str]:
+    """The checkpoint's speaker/, or an untrained tiny speaker beside a copy of the CMT."""
+    if (checkpoint / "speaker" / "config.json").is_file():
+        return checkpoint, "its speaker/"
+    import shutil
+
+    from crossmap_ros.model.checkpoint import load_model, save_checkpoint
+    from crossmap_ros.model.speaker import CrossMapSpeaker
+    from crossmap_ros.train.speaker_training import speaker_config
+
+    copy = scratch / "cmt_with_speaker"
+    shutil.copytree(checkpoint, copy)
+    cmt = load_model(copy)
+    config = speaker_config("tiny", action_dim=cmt.config.hidden, max_actions=cmt.config.max_actions)
+    save_checkpoint(copy / "speaker", CrossMapSpeaker(config))
+    return copy, "untrained tiny speaker"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--world", type=Path, default=None)
+    parser.add_argument("--checkpoint", type=Path, default=None)
+    parser.add_argument("--episodes", type=int, default=2000, help="soak length (shorten for a quick look)")
+    parser.add_argument("--trials", type=int, default=20, help="SIGTERM trials")
+    parser.add_argument("--max-steps", type=int, default=5, help="navigator step limit per soak episode")
+    parser.add_argument("--seed", type=int, default=16)
+    args = parser.parse_args()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
+    os.environ.setdefault("ROS_DOMAIN_ID", str(102 + os.getpid() % 50))  # apart from the tests' 1..101
+
+    from crossmap_ros.nodes.client import CrossMapClient
+    from crossmap_ros.nodes.launching import NodeProcess
+    from crossmap_ros.world.world import World
+
+    with tempfile.TemporaryDirectory(prefix="bench_reliability_") as tmp:
+        scratch = Path(tmp)
+        world_dir, checkpoint, origin = _prepare(argparse.Namespace(world=args.world, checkpoint=args.checkpoint), scratch)
+        checkpoint, speaker_origin = _speaker_for(checkpoint, scratch)
+        world = World.load(world_dir)
+        episodes = [ep for ep in world.split("val_unseen") if ep.instructions]
+        first = episodes[0]
+        common = {"world": str(world_dir), "checkpoint": str(checkpoint), "torch_threads": 1}
+        print(f"machine : {_machine()}")
+        print(f"world   : {world_dir} ({len(world.graphs)} scans, F={world.feature_dim}, "
+              f"{len(episodes)} val_unseen episodes)")
+        print(f"model   : {origin}; speaker: {speaker_origin}; cpu, 1 torch thread; nodes as separate processes")
+        print(f"config  : soak {args.episodes} episodes (max_steps {args.max_steps}), RSS every {SAMPLE_EVERY}, "
+              f"slope after {WARMUP}; SIGTERM trials {args.trials}; ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
+        processes = [
+            NodeProcess("map_server", {**common, "scan": first.scan, "start_node": first.path[0]},
+                        log_path=scratch / "map_server.log"),
+            NodeProcess("navigator", {**common, "max_steps": args.max_steps}, log_path=scratch / "navigator.log"),
+            NodeProcess("speaker", {**common, "beam_size": 1}, log_path=scratch / "speaker.log"),
+        ]
+        try:
+            with CrossMapClient("bench_reliability") as client:
+                client.wait_until_ready(timeout_s=300)
+                soak = _soak(client, processes[1], episodes, args.episodes, args.max_steps)
+                bursts = _bursts(client, list(first.path[:3]))
+                processes[1].stop()
+                trials = _sigterm_trials(client, common, args.trials, scratch, random.Random(args.seed))
+        finally:
+            for process in processes:
+                process.stop()
+    samples = ", ".join(f"{n}:{rss:.1f}" for n, rss in soak["samples"])
+    rows = [
+        ("soak episodes (failed)", f"{soak['episodes']} ({soak['failures']})", "0 failed"),
+        ("soak outcomes by reason", str(dict(sorted(soak["reasons"].items()))), "-"),
+        ("soak time", f"{soak['seconds']:.0f} s ({soak['episodes'] / soak['seconds']:.1f} episodes/s)", "-"),
+        ("navigator RSS [MiB] at episode", samples or "-", "-"),
+        ("navigator RSS slope", f"{soak['slope']:+.3f} MiB / 100 episodes", "<= 0.1"),
+        ("50 concurrent describe calls answered", f"{bursts['described']} ({bursts['described_ok']} ok)", "50"),
+        ("20 concurrent goals: responded / accepted", f"{bursts['responded']} / {bursts['accepted']}", "20 / 20"),
+        ("20 concurrent goals: results (pre-empted)", f"{bursts['results']} ({bursts['preempted']})", "20 (19)"),
+        ("SIGTERM trials: exit 0", f"{trials['clean']} / {trials['trials']}", "all"),
+        ("SIGTERM trials: exit under 2 s (max)", f"{trials['under_2s']} / {trials['trials']} "
+                                                 f"({trials['max_exit']:.2f} s)", "all"),
+        ("SIGTERM trials: result reached the client", f"{trials['answered']} / {trials['trials']}", "all"),
+    ]
+    width = max(len(name) for name, _, _ in rows)
+    print(f"\n{'measure':<{width}}  value  [target]")
+    for name, value, target in rows:
+        print(f"{name:<{width}}  {value}  [{target}]")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
