@@ -99,3 +99,30 @@ def test_policy_validates_inputs(policy: NavigationPolicy) -> None:
         policy.step(pano, 0.0, [CandidateEdge("a", 0, 0, 1), CandidateEdge("a", 1, 0, 1)])
     d = policy.step(pano, 0.0, [])  # no edges: only STOP is possible
     assert d.stop and d.target_id is None and d.probabilities == {"STOP": 1.0}
+
+
+def test_bf16_policy_keeps_the_fp32_probabilities(tmp_path: Path) -> None:
+    """The robot's bf16 policy (weights converted, not autocast) gives the fp32 distribution."""
+    torch.manual_seed(1)
+    model = CrossMapTransformer(tiny_config(vocab_size=30522, word_dim=16, max_actions=4))
+    path = save_checkpoint(tmp_path, model)
+    exact = NavigationPolicy.from_checkpoint(path)
+    low = NavigationPolicy.from_checkpoint(path, precision="bf16")
+    assert next(low.model.parameters()).dtype == torch.bfloat16
+    rng = np.random.default_rng(1)
+    exact.reset(INSTRUCTION)
+    low.reset(INSTRUCTION)
+    for step in range(3):
+        pano = rng.standard_normal((36, F_DIM)).astype(np.float32)
+        edges = _edges(rng, 3, step)
+        a, b = exact.step(pano, 0.3, edges), low.step(pano, 0.3, edges)
+        for key, p in a.probabilities.items():
+            assert abs(p - b.probabilities[key]) < 0.05
+        if a.stop or b.stop:
+            break
+
+
+def test_fp16_policy_on_cpu_is_refused(tmp_path: Path) -> None:
+    path = save_checkpoint(tmp_path, CrossMapTransformer(tiny_config(vocab_size=30522, word_dim=16)))
+    with pytest.raises(ValueError, match="fp16 needs a CUDA device"):
+        NavigationPolicy.from_checkpoint(path, precision="fp16")

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import index_instructions, load_submission
+from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.outputs import check_output_file, write_text_atomic
 from crossmap_ros.world.graph import load_scans
 from crossmap_ros.world.r2r import load_r2r
@@ -36,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     mode.add_argument("--agent", choices=("random", "shortest"), help="reference agent")
     parser.add_argument("--world", type=Path, help="world directory (--checkpoint and --agent modes)")
     parser.add_argument("--device", default="cpu", help="torch device for --checkpoint")
+    parser.add_argument("--precision", default="fp32", choices=PRECISIONS,
+                        help="--checkpoint: compute precision of the rollouts (bf16 autocast, fp16 CUDA only)")
     parser.add_argument("--out", type=Path,
                         help="--trajectories: the metrics (JSON); --checkpoint/--agent: the trajectories, "
                              "with the metrics beside them in <stem>.metrics.json")
@@ -62,7 +65,7 @@ def run_agent_eval(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     check_output_file(metrics_path(args.out))
     summary = evaluate_agent(args.world, args.split, args.out, checkpoint=args.checkpoint,
-                             agent=args.agent, device=args.device)
+                             agent=args.agent, device=args.device, precision=args.precision)
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -19,6 +19,7 @@ import torch
 from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_index
 from .checkpoint import load_model
 from .language import InstructionTokenizer
+from .precision import check_precision
 
 
 @dataclass(frozen=True)
@@ -48,9 +49,15 @@ class Decision:
 class NavigationPolicy:
     """Greedy CMT (or Seq2Seq) policy with a per-episode cache; one instance per robot."""
 
-    def __init__(self, model: torch.nn.Module, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self, model: torch.nn.Module, device: str | torch.device = "cpu", precision: str = "fp32"
+    ) -> None:
+        """`precision` bf16 (or fp16 on CUDA) converts the weights themselves: at batch 1 an
+        autocast region would re-cast every weight at every step."""
+        check_precision(precision, device)
         self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
+        self.dtype = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+        self.model = model.to(self.device, self.dtype).eval()
         self.config = model.config  # type: ignore[attr-defined]
         self.tokenizer = InstructionTokenizer(self.config.max_tokens)
         self._text = None
@@ -59,11 +66,13 @@ class NavigationPolicy:
         self._finished = True
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> NavigationPolicy:
+    def from_checkpoint(
+        cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "fp32"
+    ) -> NavigationPolicy:
         model = load_model(path, device)
         if not hasattr(model, "step"):
             raise ValueError(f"{path}: model {type(model).__name__} is not a navigation policy")
-        return cls(model, device)
+        return cls(model, device, precision)
 
     @property
     def steps_taken(self) -> int:
@@ -77,7 +86,7 @@ class NavigationPolicy:
             enc.input_ids.to(self.device), enc.attention_mask.to(self.device)
         )
         self._cache = None
-        self._action = torch.zeros(1, self.config.view_dim + 5, device=self.device)
+        self._action = torch.zeros(1, self.config.view_dim + 5, device=self.device, dtype=self.dtype)
         self._finished = False
         return ResetInfo(enc.truncated[0], enc.num_tokens[0])
 
@@ -99,6 +108,10 @@ class NavigationPolicy:
                 raise ValueError(f"edge to {e.target_id!r} has invalid geometry {values}")
         return pano.astype(np.float32)
 
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        """(...) numpy -> (1, ...) in the policy's device and precision."""
+        return torch.from_numpy(array).to(self.device, self.dtype)[None]
+
     @torch.no_grad()
     def step(
         self, panorama: np.ndarray, robot_heading: float, edges: Sequence[CandidateEdge]
@@ -110,26 +123,24 @@ class NavigationPolicy:
         if self.steps_taken >= self.config.max_actions:
             self._finished = True
             return Decision(True, None, 0, {"STOP": 1.0}, None, forced=True)
-        dev = self.device
         toward = [view_index(e.heading, e.elevation) for e in edges]
         cand_feats = pano[toward].reshape(len(edges), pano.shape[1])
         cand_angles = candidate_angle_features(
             robot_heading, [e.heading for e in edges], [e.elevation for e in edges],
             [e.distance for e in edges],
         )
-        feats = torch.from_numpy(cand_feats).to(dev)[None]
-        angles = torch.from_numpy(cand_angles).to(dev)[None]
+        feats, angles = self._tensor(cand_feats), self._tensor(cand_angles)
         logits, _, self._cache = self.model.step(
             self._text,
-            torch.from_numpy(pano).to(dev)[None],
-            torch.from_numpy(view_angle_features(robot_heading)).to(dev)[None],
+            self._tensor(pano),
+            self._tensor(view_angle_features(robot_heading)),
             feats,
             angles,
-            torch.ones(1, len(edges), dtype=torch.bool, device=dev),
+            torch.ones(1, len(edges), dtype=torch.bool, device=self.device),
             self._action,
             self._cache,
         )
-        probs = logits[0].softmax(-1).cpu().tolist()
+        probs = logits[0].float().softmax(-1).cpu().tolist()
         probabilities = {"STOP": probs[0], **{e.target_id: p for e, p in zip(edges, probs[1:])}}
         index = int(np.argmax(probs))
         if index == 0:

@@ -16,6 +16,7 @@ from torch import nn
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
 from crossmap_ros.outputs import write_text_atomic
+from crossmap_ros.model.precision import autocast
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.distributed import DistInfo, gather_lists
 from crossmap_ros.train.env import STOP, NavEnv
@@ -85,7 +86,7 @@ def metrics_path(out: Path) -> Path:
 
 def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | None = None,
                    agent: str | None = None, device: str = "cpu", batch_size: int = 64,
-                   max_steps: int | None = None) -> dict[str, float]:
+                   max_steps: int | None = None, precision: str = "fp32") -> dict[str, float]:
     """Roll out a checkpoint (greedy) or a reference agent on `split`; write trajectories + metrics.
 
     `out` gets the R2R-format trajectories; `<out stem>.metrics.json` the aggregate and
@@ -109,7 +110,8 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     data = InstructionDataset.build(world.split(split), InstructionTokenizer(max_tokens), ablation)
     env = NavEnv(tables, max_steps or info.get("max_steps", 15), blind=ablation == "no_vision")
     if model is not None:
-        trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
+        with autocast(precision, device):
+            trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
     else:
         trajectories = reference_trajectories(agent or "shortest", env, data)
     summary, episodes = score(world, split, trajectories)
