@@ -167,15 +167,8 @@ class CrossMapTransformer(nn.Module):
 
     # ----- encoders -------------------------------------------------------------------------
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> TextMemory:
-        """Embed the instruction and run layer 1's self-attention (it does not see the views).
-
-        Columns that are padding in every row are dropped first: no query reads them and every
-        key mask hides them, so the outputs are unchanged and a short spoken command costs
-        a fraction of a 42-token one at every step."""
-        mask = attention_mask.bool()
-        used = mask.any(dim=0).nonzero()
-        length = int(used.max()) + 1 if len(used) else 1
-        input_ids, mask = input_ids[:, :length], mask[:, :length]
+        """Embed the instruction and run layer 1's self-attention (it does not see the views)."""
+        input_ids, mask = self._drop_padding_columns(input_ids, attention_mask.bool())
         first_lang, first_vis = self.lang_layers[0], self.vis_layers[0]
         states = first_lang.self_attend(self.words(input_ids), key_mask(mask))
         queries = first_lang.cross_queries(states[:, :1] if self.config.layers == 1 else states)
@@ -185,6 +178,17 @@ class CrossMapTransformer(nn.Module):
             shape = (input_ids.shape[0], self.config.view_dim)
             env = torch.bernoulli(torch.full(shape, keep, device=states.device)) / keep
         return TextMemory(states, mask, env, queries, first_vis.cross_memory(states))
+
+    @staticmethod
+    def _drop_padding_columns(
+        input_ids: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Drop the token columns that are padding in every row: no query reads them and every
+        key mask hides them, so outputs are unchanged, and a short spoken command costs a
+        fraction of a 42-token one at every step."""
+        used = mask.any(dim=0).nonzero()
+        length = int(used.max()) + 1 if len(used) else 1
+        return input_ids[:, :length], mask[:, :length]
 
     def _encode_step(
         self, text: TextMemory, views: torch.Tensor, view_angles: torch.Tensor

@@ -36,9 +36,11 @@ def reference_encode_step(
 
 @contextmanager
 def reference_encoder(model: CrossMapTransformer) -> Iterator[CrossMapTransformer]:
-    """Within the block, `model` encodes steps with `reference_encode_step`."""
+    """Within the block, `model` encodes steps with `reference_encode_step` and keeps every
+    instruction's padding columns."""
     model.__dict__["_encode_step"] = types.MethodType(reference_encode_step, model)
+    model.__dict__["_drop_padding_columns"] = lambda input_ids, mask: (input_ids, mask)
     try:
         yield model
     finally:
-        del model.__dict__["_encode_step"]
+        del model.__dict__["_encode_step"], model.__dict__["_drop_padding_columns"]
