@@ -77,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from crossmap_ros.world.world import World
 
-    world = World.load(world_dir)
+    world = World.load(world_dir, with_features=False)  # graphs and episodes only: the nodes read the features
     episodes = _pick_episodes(world, args.episodes)
     print(f"[demo] {len(episodes)} instructions: {PICK_RULE}")
     print(f"[demo] nodes starting (logs in {out / 'logs'})", flush=True)
@@ -133,7 +133,7 @@ def _check_dependencies() -> None:
 def _ensure_world(world_dir: Path) -> Path:
     if (world_dir / "world.json").is_file():
         print(f"[demo] world: cached {world_dir}")
-        return world_dir
+        return _memory_mapped_features(world_dir)
     from crossmap_ros.world.procedural import DEFAULT_HOUSES, DEFAULT_SEED, generate_world
 
     print(f"[demo] world: generating the embedded world ({DEFAULT_HOUSES} houses, seed {DEFAULT_SEED}) "
@@ -142,6 +142,32 @@ def _ensure_world(world_dir: Path) -> Path:
     summary = generate_world(tmp, seed=DEFAULT_SEED, houses=DEFAULT_HOUSES, progress=False)
     tmp.rename(world_dir)
     print(f"[demo] world: done in {summary.seconds:.0f} s")
+    return _memory_mapped_features(world_dir)
+
+
+def _memory_mapped_features(world_dir: Path) -> Path:
+    """Store the cached world's panoramas as float32 NPY (the same values), once: two nodes load the
+    world at every start, and memory-mapping it is instant where parsing the 160 MB TSV is not."""
+    import json
+
+    import numpy as np
+
+    from crossmap_ros.world.features import npy_keys_path, read_tsv, write_npy_keys
+    from crossmap_ros.outputs import write_text_atomic
+    from crossmap_ros.world.world import feature_file_record
+
+    meta_path = world_dir / "world.json"
+    meta = json.loads(meta_path.read_text())
+    if not meta["features"].endswith(".tsv"):
+        return world_dir
+    tsv = world_dir / meta["features"]
+    store = read_tsv(tsv)
+    npy = tsv.with_suffix(".npy")
+    np.save(npy, np.stack([row for _, row in store.items()]).astype(np.float32))
+    write_npy_keys(npy_keys_path(npy), store.keys())
+    meta.update({"features": str(npy.relative_to(world_dir)), **feature_file_record(npy, len(store))})
+    write_text_atomic(meta_path, json.dumps(meta, indent=1))  # the world switches files only now
+    tsv.unlink()
     return world_dir
 
 
@@ -219,13 +245,27 @@ def _run_nodes(world_dir: Path, cmt_dir: Path, speaker_dir: Path, episodes: Sequ
     try:
         with CrossMapClient("crossmap_demo") as client:
             try:
-                client.wait_until_ready(timeout_s=180)
+                tic = time.monotonic()
+                _wait_ready(client, processes, ServerUnavailable)
+                print(f"[demo] nodes ready in {time.monotonic() - tic:.0f} s", flush=True)
             except ServerUnavailable as error:
                 raise DemoError(f"{error}\n{_dead_nodes(processes)}") from None
             return [_run_episode(client, world, episode, i + 1) for i, episode in enumerate(episodes)]
     finally:
         for process in processes:
             process.stop()
+
+
+def _wait_ready(client: Any, processes: Sequence[Any], unavailable: type[Exception], timeout_s: float = 180) -> None:
+    """Wait for the nodes' services, giving up at once when a node process has exited."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            client.wait_until_ready(timeout_s=5)
+            return
+        except unavailable:
+            if time.monotonic() > deadline or not all(process.running for process in processes):
+                raise
 
 
 def _dead_nodes(processes: Sequence[Any]) -> str:
@@ -312,13 +352,13 @@ def _draw_panel(ax: Any, plt: Any, graph: Any, record: dict, floor_of: dict[str,
                 pa, pb = graph.position(a), graph.position(b)
                 ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#9a9a9a", lw=0.5, zorder=3)
     episode = run_info["episode"]
-    styles = ((episode.path, "#2ca02c", "-", "reference"), (run_info["path"], "#d62728", "--", "driven"))
-    for path, color, style, label in styles:
+    styles = ((episode.path, "#2ca02c", "-", 5.0, "reference"), (run_info["path"], "#d62728", "--", 2.2, "driven"))
+    for path, color, style, width, label in styles:  # the wide reference stays visible under the driven path
         for k, (a, b) in enumerate(zip(path[:-1], path[1:])):
             if f in (floor_of[a], floor_of[b]):
                 pa, pb = graph.position(a), graph.position(b)
-                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color=color, ls=style, lw=2.6, zorder=5,
-                        label=label if k == 0 else None)
+                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color=color, ls=style, lw=width, alpha=0.9, zorder=5,
+                        solid_capstyle="round", label=label if k == 0 else None)
     start, goal = episode.path[0], episode.path[-1]
     if floor_of[start] == f:
         ax.scatter(*graph.position(start)[:2], s=90, color="black", zorder=6, label="start")
@@ -332,4 +372,4 @@ def _draw_panel(ax: Any, plt: Any, graph: Any, record: dict, floor_of: dict[str,
                  f"NE {run_info['error']:.1f} m", fontsize=10)
     ax.set_aspect("equal")
     ax.autoscale_view()
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=5, fontsize=7, frameon=False)

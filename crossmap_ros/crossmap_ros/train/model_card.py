@@ -9,6 +9,7 @@ and followability (the navigator's metrics on the speaker's instructions for val
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import os
@@ -96,6 +97,16 @@ def _read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.is_file() else {}
 
 
+def _run_results(run: Path) -> dict[str, Any]:
+    """results.json of a run; for a run stopped before it (no results), its last train.csv row."""
+    results = _read_json(run / "results.json")
+    if results or not (run / "train.csv").is_file():
+        return results
+    rows = list(csv.DictReader((run / "train.csv").open()))
+    return {"updates": rows[-1]["update"], "train_seconds": rows[-1]["train_seconds"],
+            "note": "stopped before its results.json"} if rows else {}
+
+
 def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Path,
                commands: list[str], commit: str | None) -> dict[str, Any]:
     """Where the model came from: commands, commit, world, training runs and time, machine, files."""
@@ -111,9 +122,9 @@ def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Pat
         "world": {"dir": str(world_dir), "name": world_meta.get("name"), "seed": world_meta.get("seed"),
                   "houses": world_meta.get("houses"),
                   f"{STALE_CHECK_SPLIT}_sha256": hashlib.sha256(val.read_bytes()).hexdigest()},
-        "cmt_run": {"dir": str(cmt_run), "results": _read_json(cmt_run / "results.json"),
+        "cmt_run": {"dir": str(cmt_run), "results": _run_results(cmt_run),
                     "run": _read_json(cmt_run / "run.json")},
-        "speaker_run": {"dir": str(speaker_run), "results": _read_json(speaker_run / "results.json")},
+        "speaker_run": {"dir": str(speaker_run), "results": _run_results(speaker_run)},
         "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
                     "torch": torch.__version__, "torch_threads": torch.get_num_threads()},
         "storage": {"files": files, "total_bytes": sum(files.values()), "minilm_word_sha256": minilm_word_digest()},
