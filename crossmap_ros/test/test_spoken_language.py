@@ -130,3 +130,11 @@ def test_augmentation_is_deterministic_and_uses_only_its_own_words(world_dir: Pa
         assert not words & held_only
     with pytest.raises(ValueError, match="probability"):
         augment_dataset(base, tokenizer, 1.5)
+
+
+def test_training_runs_with_language_augmentation(world_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["train", "--world", str(world_dir), "--config", "tiny", "--updates", "4", "--language-augment", "0.5",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "run.json").read_text())["train_config"]["language_augment"] == 0.5
+    assert (out / "best" / "model.safetensors").is_file()
