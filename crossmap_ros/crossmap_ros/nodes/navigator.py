@@ -143,7 +143,8 @@ class Navigator(Node):
 
     def __init__(self) -> None:
         super().__init__("navigator")
-        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (config.json + model.safetensors).",
+        self._checkpoint = declare(self, "checkpoint", "",
+                                   "CMT checkpoint directory (config.json + model.safetensors); empty: the shipped model.",
                                    read_only=True)
         self._device = declare(self, "device", "cpu", "Torch device for the policy: cpu, cuda, cuda:1, ...",
                                read_only=True)
@@ -213,19 +214,19 @@ class Navigator(Node):
 
     def _load_policy(self, threads: int) -> tuple[Any, str]:
         """The policy, or None and the reason: the node keeps serving and answers goals with it."""
-        if not self._checkpoint:
-            message = "parameter 'checkpoint' is empty: no policy to navigate with"
-        else:
-            try:
-                import torch
+        try:
+            import torch
 
-                from crossmap_ros.model.inference import NavigationPolicy
+            from crossmap_ros.model.inference import NavigationPolicy
+            from crossmap_ros.model.shipped import default_checkpoint
 
-                if threads > 0:
-                    torch.set_num_threads(threads)
-                return NavigationPolicy.from_checkpoint(self._checkpoint, self._device), ""
-            except Exception as error:  # any unreadable checkpoint: the node serves and says why
-                message = f"cannot load checkpoint {self._checkpoint}: {error}"
+            if not self._checkpoint:  # empty: the model shipped with the package
+                self._checkpoint = str(default_checkpoint())
+            if threads > 0:
+                torch.set_num_threads(threads)
+            return NavigationPolicy.from_checkpoint(self._checkpoint, self._device), ""
+        except Exception as error:  # any unreadable checkpoint: the node serves and says why
+            message = f"cannot load checkpoint {self._checkpoint or '(shipped model)'}: {error}"
         self.get_logger().error(message)
         return None, message
 

@@ -33,9 +33,11 @@ class Speaker(Node):
     def __init__(self) -> None:
         super().__init__("speaker")
         world_dir = declare(self, "world", "", "World directory whose node ids paths use.", read_only=True)
-        self._checkpoint = declare(self, "checkpoint", "", "CMT checkpoint directory (the speaker reads its o_a).",
+        self._checkpoint = declare(self, "checkpoint", "",
+                                   "CMT checkpoint directory (the speaker reads its o_a); empty: the shipped model.",
                                    read_only=True)
-        speaker_dir = declare(self, "speaker_checkpoint", "", "CMS checkpoint directory; empty: <checkpoint>/speaker.",
+        speaker_dir = declare(self, "speaker_checkpoint", "",
+                              "CMS checkpoint directory; empty: <checkpoint>/speaker (the shipped one if checkpoint is empty).",
                               read_only=True)
         device = declare(self, "device", "cpu", "Torch device for the speaker: cpu, cuda, ...", read_only=True)
         threads = declare(self, "torch_threads", 1, "Torch CPU threads (0: torch's default).",
@@ -61,21 +63,21 @@ class Speaker(Node):
 
     def _load(self, speaker_dir: str, device: str, threads: int) -> tuple[Any, str]:
         """The describer, or None and why: the node keeps serving and answers with the reason."""
-        if not self._checkpoint:
-            message = "parameter 'checkpoint' is empty: no speaker to describe paths with"
-        else:
-            try:
-                import torch
+        try:
+            import torch
 
-                from crossmap_ros.model.describe import PathDescriber
+            from crossmap_ros.model.describe import PathDescriber
+            from crossmap_ros.model.shipped import resolve_checkpoints
 
-                if threads > 0:
-                    torch.set_num_threads(threads)
-                describer = PathDescriber.from_checkpoints(self._checkpoint, speaker_dir or None, device)
-                self.get_logger().info(f"speaker for CMT {self._checkpoint} on {device}, beam {self._beam}")
-                return describer, ""
-            except Exception as error:  # any unreadable checkpoint: the node serves and says why
-                message = f"cannot load speaker for {self._checkpoint}: {error}"
+            if threads > 0:
+                torch.set_num_threads(threads)
+            cmt, speaker = resolve_checkpoints(self._checkpoint, speaker_dir)  # empty: the shipped pair
+            self._checkpoint = str(cmt)
+            describer = PathDescriber.from_checkpoints(cmt, speaker, device)
+            self.get_logger().info(f"speaker for CMT {self._checkpoint} on {device}, beam {self._beam}")
+            return describer, ""
+        except Exception as error:  # any unreadable checkpoint: the node serves and says why
+            message = f"cannot load speaker for {self._checkpoint or '(shipped model)'}: {error}"
         self.get_logger().error(message)
         return None, message
 
