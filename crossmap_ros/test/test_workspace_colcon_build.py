@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -18,14 +19,14 @@ BASE_PATHS = [str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_
 
 
 def _colcon(verb: str, workspace: Path, *args: str) -> subprocess.CompletedProcess:
-    """colcon from the venv (scripts/setup.sh) or, on a ROS install, from PATH; the venv's prefix
-    goes first on the prefix paths, after which a sourced /opt/ros/jazzy still resolves."""
+    """colcon from the venv (scripts/setup.sh), from PATH (a ROS install) or as this Python's module;
+    the venv's prefix goes first on the prefix paths, after which a sourced /opt/ros/jazzy resolves."""
     colcon = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
-    if colcon is None:
+    if colcon is None and importlib.util.find_spec("colcon_core") is None:
         pytest.fail("colcon is not installed; run scripts/setup.sh (or install colcon on a ROS install)")
     env = dict(os.environ, **{name: os.pathsep.join(filter(None, [sys.prefix, os.environ.get(name)]))
                               for name in ("CMAKE_PREFIX_PATH", "AMENT_PREFIX_PATH")})
-    command = [colcon, verb, "--base-paths", *BASE_PATHS, "--build-base", str(workspace / "build"),
+    command = [*([colcon] if colcon else [sys.executable, "-m", "colcon"]), verb, "--base-paths", *BASE_PATHS, "--build-base", str(workspace / "build"),
                "--install-base", str(workspace / "install"), *args]
     return subprocess.run(command, cwd=workspace, env=env, capture_output=True, text=True, timeout=600)
 
