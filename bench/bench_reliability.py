@@ -3,8 +3,10 @@
   soak        : `--episodes` goals (reset the robot to an episode's start, follow its instruction)
                 against one map_server + navigator; the navigator's RSS is sampled every 100
                 episodes and its least-squares slope reported in MiB per 100 episodes (target:
-                at most 0.1 over 2000 episodes, the issue-16 bar). The first 100 episodes are
-                warm-up (allocator and caches settle) and are not in the slope.
+                at most 0.1 over 2000 episodes, the issue-16 bar). The first `--warmup` episodes
+                (default 500) are not in the slope: they fill what is bounded by design, the
+                action server's results of the last 60 s of goals and the navigator's panoramas
+                of 64 nodes.
   bursts      : 50 concurrent /describe_path calls and 20 concurrent goals from one client; every
                 call must be answered and every goal accepted, refused or ended by the pre-emption
                 rule (the newest runs, the others end PREEMPTED).
@@ -36,7 +38,6 @@ from bench_nodes import _machine, _prepare
 REPO = Path(__file__).resolve().parents[1]
 PROFILE = REPO / "crossmap_ros" / "config" / "fastdds_localhost.xml"
 SAMPLE_EVERY = 100
-WARMUP = 100
 
 
 def _rss_mib(pid: int) -> float:
@@ -62,7 +63,7 @@ def _wait_all(futures: list, timeout_s: float) -> int:
     return sum(f.done() for f in futures)
 
 
-def _soak(client, navigator, episodes: list, count: int, max_steps: int) -> dict:
+def _soak(client, navigator, episodes: list, count: int, max_steps: int, warmup: int) -> dict:
     from crossmap_ros.nodes.common import ros_yaw
 
     reasons: dict[int, int] = {}
@@ -84,7 +85,7 @@ def _soak(client, navigator, episodes: list, count: int, max_steps: int) -> dict
         if (i + 1) % SAMPLE_EVERY == 0:
             samples.append((i + 1, _rss_mib(navigator.process.pid)))
     elapsed = time.monotonic() - start
-    measured = [(n, rss) for n, rss in samples if n > WARMUP]
+    measured = [(n, rss) for n, rss in samples if n >= warmup]
     slope = _slope([n / 100.0 for n, _ in measured], [rss for _, rss in measured])
     return {"episodes": count, "failures": failures, "reasons": reasons, "samples": samples,
             "slope": slope, "seconds": elapsed}
@@ -129,7 +130,7 @@ def _sigterm_trials(client, common: dict, trials: int, scratch: Path, rng: rando
         navigator.stop()
         if result is not None and _wait_all([result], 3.0):
             answered += 1
-    return {"trials": trials, "clean": sum(c == 0 for c in codes), "max_exit": max(exits),
+    return {"trials": trials, "clean": sum(c == 0 for c in codes), "max_exit": max(exits, default=0.0),
             "under_2s": sum(e < 2.0 for e in exits), "answered": answered}
 
 
@@ -157,6 +158,7 @@ def main() -> int:
     parser.add_argument("--checkpoint", type=Path, default=None)
     parser.add_argument("--episodes", type=int, default=2000, help="soak length (shorten for a quick look)")
     parser.add_argument("--trials", type=int, default=20, help="SIGTERM trials")
+    parser.add_argument("--warmup", type=int, default=500, help="soak episodes left out of the RSS slope")
     parser.add_argument("--max-steps", type=int, default=5, help="navigator step limit per soak episode")
     parser.add_argument("--seed", type=int, default=16)
     args = parser.parse_args()
@@ -181,7 +183,7 @@ def main() -> int:
               f"{len(episodes)} val_unseen episodes)")
         print(f"model   : {origin}; speaker: {speaker_origin}; cpu, 1 torch thread; nodes as separate processes")
         print(f"config  : soak {args.episodes} episodes (max_steps {args.max_steps}), RSS every {SAMPLE_EVERY}, "
-              f"slope after {WARMUP}; SIGTERM trials {args.trials}; ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
+              f"slope from episode {args.warmup}; SIGTERM trials {args.trials}; ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
         processes = [
             NodeProcess("map_server", {**common, "scan": first.scan, "start_node": first.path[0]},
                         log_path=scratch / "map_server.log"),
@@ -191,7 +193,7 @@ def main() -> int:
         try:
             with CrossMapClient("bench_reliability") as client:
                 client.wait_until_ready(timeout_s=300)
-                soak = _soak(client, processes[1], episodes, args.episodes, args.max_steps)
+                soak = _soak(client, processes[1], episodes, args.episodes, args.max_steps, args.warmup)
                 bursts = _bursts(client, list(first.path[:3]))
                 processes[1].stop()
                 trials = _sigterm_trials(client, common, args.trials, scratch, random.Random(args.seed))

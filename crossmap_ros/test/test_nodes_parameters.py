@@ -121,6 +121,21 @@ def test_invalid_or_start_up_only_values_are_refused(stack, client, node, name, 
     assert get_params(client, f"{NS}/{node}", name) == before  # still reports what it uses
 
 
+def test_diagnostics_period_takes_effect(stack, client) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from crossmap_ros.nodes.common import DIAGNOSTICS_QOS
+
+    arrivals: list[float] = []
+    client.node.create_subscription(DiagnosticArray, "diagnostics",
+                                    lambda _msg: arrivals.append(time.monotonic()), DIAGNOSTICS_QOS)
+    assert all(r.successful for r in set_params(client, f"{NS}/navigator", diagnostics_period_s=0.1))
+    start = time.monotonic()
+    time.sleep(2.0)  # at the 1 s default about 2 messages; at 0.1 s about 20
+    assert sum(t > start for t in arrivals) >= 8
+    assert all(r.successful for r in set_params(client, f"{NS}/navigator", diagnostics_period_s=1.0))
+
+
 def test_speed_and_beam_size_take_effect(stack, client) -> None:
     assert all(r.successful for r in set_params(client, f"{NS}/speaker", beam_size=1))
     assert client.describe_path(["a", "b"]).success

@@ -70,6 +70,10 @@ _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
 _CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
 _PANORAMA_NODES = 64  # panoramas kept, one per node, newest nodes first
 _ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge its goal id
+# How long the action server keeps an ended goal's result for a late get_result. rclpy's default,
+# 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
+# soak); clients ask for the result as soon as the goal is accepted, so a minute is plenty.
+_RESULT_KEPT_S = 60
 
 
 class _RunEnded(Exception):
@@ -187,7 +191,8 @@ class Navigator(Node):
         self._action = ActionServer(
             self, FollowInstruction, "~/follow_instruction", self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
-            callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, **ACTION_QOS,
+            callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, result_timeout=_RESULT_KEPT_S,
+            **ACTION_QOS,
         )
         self._diag_timer = self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
         follow_parameters(self, {
