@@ -42,20 +42,24 @@ EXAMPLES = 3
 def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3,
             log: Any = print) -> dict[str, Any]:
     """All metrics of the pair in `model_dir` (cmt/, speaker/) on the world in `world_dir`."""
+    start = time.monotonic()
+
+    def note(line: str) -> None:
+        log(f"{line} ({time.monotonic() - start:.0f} s)")
+
     world = World.load(world_dir)
     scorer = NavigatorScorer(world, model_dir / "cmt", device)
     out: dict[str, Any] = {"navigator": {}, "robustness": {}, "speaker": {}}
     for split in VAL_SPLITS:
-        tic = time.monotonic()
         out["navigator"][split] = scorer.score(world.split(split))
-        log(f"navigator {split}: SR {out['navigator'][split]['SR']:.3f} ({time.monotonic() - tic:.0f} s)")
+        note(f"navigator {split}: SR {out['navigator'][split]['SR']:.3f}")
     unseen = world.split(STALE_CHECK_SPLIT)
     rows = stale_check_rows(sum(len(ep.instructions) for ep in unseen))
     out["stale_check"] = {"split": STALE_CHECK_SPLIT, "rule": STALE_CHECK_RULE,
                           **scorer.score(unseen, np.asarray(rows))}
     for kind in REWRITES:
         out["robustness"][kind] = scorer.score(rewritten_episodes(unseen, kind))
-        log(f"robustness {kind}: SR {out['robustness'][kind]['SR']:.3f}")
+        note(f"robustness {kind}: SR {out['robustness'][kind]['SR']:.3f}")
     describer = PathDescriber.from_checkpoints(model_dir / "cmt", model_dir / "speaker", device)
     out["decoding"] = {"beam": beam, "no_repeat_ngram": describer.no_repeat_ngram,
                        "length_penalty": describer.length_penalty}
@@ -70,8 +74,9 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
         report["examples"] = [{"path_id": ep.path_id, "human": ep.instructions[0], "speaker": text}
                               for ep, text in zip(episodes[:EXAMPLES], texts)]
         out["speaker"][split] = report
-        log(f"speaker {split}: SPICE~ {report['text']['SPICE_approx_100']:.1f}, "
-            f"followability SR {report['followability']['SR']:.3f}")
+        note(f"speaker {split}: SPICE~ {report['text']['SPICE_approx_100']:.1f}, "
+             f"followability SR {report['followability']['SR']:.3f}")
+    out["measure_seconds"] = round(time.monotonic() - start, 1)
     return out
 
 
