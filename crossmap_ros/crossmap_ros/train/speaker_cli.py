@@ -44,7 +44,7 @@ def run_speaker(args: argparse.Namespace) -> int:
         overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,
                      "eval_every": args.eval_every, "eval_paths": args.eval_paths,
                      "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
-                     "lr": args.lr, "seed": args.seed}
+                     "lr": args.lr, "seed": args.seed, "precision": args.precision}
         config = SpeakerRunConfig(**{k: v for k, v in overrides.items() if v is not None})
     run = SpeakerRun(config, args.world, args.out, cmt, device=args.device, resume=args.resume,
                      max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

@@ -108,7 +108,8 @@ class SpeakerRun:
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                                   train, rows, self.device)
             mode = mode_for(self.update, bidirectional)
-            loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip)
+            loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
+                                      c.precision)
             if not np.isfinite(loss):
                 raise FloatingPointError(f"speaker loss is {loss} at update {self.update + 1}; lower --lr")
             self.update += 1

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from crossmap_ros.model.config import PRECISIONS
+
 SPEAKER_SIZES = ("tiny", "small", "paper")
 FEATURES = ("cmt_o_a", "raw_actions")
 """cmt_o_a: the CMS reading a trained CMT's o_a; raw_actions: a speaker on raw action tokens."""
@@ -28,12 +30,16 @@ class SpeakerRunConfig:
     max_steps: int = 15
     checkpoint_every: int = 100
     seed: int = 0
+    precision: str = "bf16"
+    """Autocast precision of the speaker updates (model/precision.py); weights and loss fp32."""
 
     def __post_init__(self) -> None:
         if self.features not in FEATURES:
             raise ValueError(f"unknown speaker features {self.features!r}; choose from {FEATURES}")
         if self.updates <= 0 or self.eval_every <= 0 or self.batch_size <= 0:
             raise ValueError("need updates > 0, eval_every > 0 and batch_size > 0")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SpeakerRunConfig:

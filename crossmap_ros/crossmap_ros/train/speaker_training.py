@@ -24,6 +24,7 @@ from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.config import SpeakerConfig
 from crossmap_ros.model.describe import action_features
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.data import InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import WorldTables
@@ -99,11 +100,14 @@ def mode_for(update: int, bidirectional: bool) -> str:
 
 
 def speaker_update(speaker: CrossMapSpeaker, optimizer: torch.optim.Optimizer, batch: SpeakerBatch,
-                   mode: str, generator: torch.Generator, grad_clip: float = 5.0) -> float:
-    """One optimizer step of the speaker loss under `mode`; returns the loss."""
+                   mode: str, generator: torch.Generator, grad_clip: float = 5.0,
+                   precision: str = "fp32") -> float:
+    """One optimizer step of the speaker loss under `mode` (autocast in `precision`, loss and
+    weights fp32); returns the loss."""
     speaker.train()
-    loss = speaker.loss(batch.features, batch.path_mask, batch.input_ids, batch.attention_mask,
-                        mode, generator=generator)
+    with autocast(precision, batch.features.device):
+        loss = speaker.loss(batch.features, batch.path_mask, batch.input_ids, batch.attention_mask,
+                            mode, generator=generator).float()
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if grad_clip > 0:
