@@ -59,12 +59,15 @@ def test_goal_of_one_robot_is_not_seen_by_the_other(robots) -> None:
     one, two = robots["/robot1"], robots["/robot2"]
     assert one.reset_robot("a", SCAN).success and two.reset_robot("a", SCAN).success
     two_waypoints, two_paths = len(two.waypoints), len(two.paths)
+    one_waypoints = len(one.waypoints)
     handle = one.send_goal("walk down the corridor")
     assert handle.accepted
     result = one.result(handle, timeout_s=60)
     assert result.reason == FollowInstruction.Result.REASON_STEP_LIMIT and len(result.path) == 4, result.message
     goal_id = str(uuid.UUID(bytes=bytes(handle.goal_id.uuid)))  # the full UUID, on every waypoint
-    assert [w.goal_id for w in one.waypoints[-3:]] == [goal_id] * 3
+    # the result can arrive before the last waypoint message reaches this subscriber
+    assert one.wait_for(lambda: len(one.waypoints) >= one_waypoints + 3)
+    assert [w.goal_id for w in one.waypoints[one_waypoints:]] == [goal_id] * 3
     assert one.wait_for(lambda: one.paths and one.paths[-1].goal_id == goal_id)
     assert len(two.waypoints) == two_waypoints and len(two.paths) == two_paths
     assert two.adjacent_edges("").node_id == "a"  # robot2 never moved
