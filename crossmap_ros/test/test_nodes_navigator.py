@@ -199,5 +199,11 @@ def test_map_server_down_then_back(nodes, tiny_world, at_start, client) -> None:
     client.wait_until_ready(timeout_s=30, speaker=False)
     # The navigator discovers the new server on its own schedule; its diagnostics say when.
     assert client.wait_for(lambda: client.navigator_value("map_server") == "available", timeout_s=30)
-    result = client.follow("walk", max_steps=2)
+    # Until the new server has matched the navigator's reply reader, a call can still time out
+    # (seen once in a clean-clone run); that goal ends with the reason, and a later one succeeds.
+    for _ in range(3):
+        result = client.follow("walk", max_steps=2)
+        if result.reason != Result.REASON_ERROR:
+            break
+        assert "did not answer" in result.message, result.message
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
