@@ -26,7 +26,7 @@ setup(
     install_requires=["setuptools"],
     # colcon runs `colcon test` with pytest only when the package declares it (else unittest, 0 tests).
     tests_require=["pytest"],
-    extras_require={"test": ["pytest"]},
+    extras_require={"test": ["pytest", "pytest-rerunfailures"]},
     zip_safe=True,
     maintainer="crossmap_ros developers",
     maintainer_email="crossmap@example.org",

@@ -38,3 +38,16 @@ def shared_data() -> Path:
     if not (SHARED_DATA / "matterport" / "connectivity").is_dir():
         pytest.skip(f"real data not found at {SHARED_DATA} (set CROSSMAP_SHARED_DATA)")
     return SHARED_DATA
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Tests that start ROS processes get one rerun after a failure.
+
+    DDS discovery between freshly started processes has races outside the project's control (a
+    request sent before the server has matched the client's reply reader is lost); three
+    clean-clone runs of the suite each failed once, each time in a different node test, and each
+    passed alone. A second failure is a failure, and a rerun shows as R in pytest's summary.
+    """
+    for item in items:
+        if item.path.name.startswith("test_nodes_"):
+            item.add_marker(pytest.mark.flaky(reruns=1, reruns_delay=1))

@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import pytest
@@ -36,11 +37,17 @@ CONFIG = Path(__file__).resolve().parents[1] / "config" / "crossmap.yaml"
 Result = FollowInstruction.Result
 
 
-def _wait(future: Any, timeout_s: float = 10.0) -> Any:
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    assert done.wait(timeout_s), "no answer from the parameter services"
-    return future.result()
+def _wait(call: Callable[[], Any], timeout_s: float = 10.0, attempts: int = 3) -> Any:
+    """The result of `call()`'s future. A request sent while a just-started node's service has
+    not yet matched this client's reply reader is lost (seen once in a clean-clone run), so an
+    unanswered call is sent again; parameter gets and sets may repeat."""
+    for _ in range(attempts):
+        future = call()
+        done = threading.Event()
+        future.add_done_callback(lambda _f: done.set())
+        if done.wait(timeout_s):
+            return future.result()
+    raise AssertionError(f"no answer from the parameter services after {attempts} calls")
 
 
 def set_params(client: Any, node: str, **values: Any) -> list[Any]:
@@ -52,7 +59,7 @@ def set_params(client: Any, node: str, **values: Any) -> list[Any]:
     assert remote.wait_for_services(timeout_sec=30), f"{node} has no parameter services"
     results = []
     for name, value in values.items():
-        results += _wait(remote.set_parameters([Parameter(name, value=value)])).results
+        results += _wait(lambda: remote.set_parameters([Parameter(name, value=value)])).results
     return results
 
 
@@ -63,7 +70,7 @@ def get_params(client: Any, node: str, *names: str) -> dict[str, Any]:
 
     remote = AsyncParameterClient(client.node, node)
     assert remote.wait_for_services(timeout_sec=30)
-    values = _wait(remote.get_parameters(list(names))).values
+    values = _wait(lambda: remote.get_parameters(list(names))).values
     return {name: parameter_value_to_python(value) for name, value in zip(names, values)}
 
 
