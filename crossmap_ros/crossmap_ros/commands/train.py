@@ -148,7 +148,9 @@ def _relaunch(nproc: int) -> int:
     argv = [a for a in argv if not a.startswith("--nproc=")]
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}",
            "-m", "crossmap_ros.train", *argv]
-    return subprocess.call(cmd)
+    # `-m` puts the working directory first on sys.path; from the repository root its
+    # crossmap_ros/ (the ROS package folder) would shadow the Python package.
+    return subprocess.call(cmd, env={**os.environ, "PYTHONSAFEPATH": "1"})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
