@@ -343,14 +343,10 @@ def _draw(world_dir: Path, world: Any, runs: Sequence[dict[str, Any]], png: Path
 def _draw_panel(ax: Any, plt: Any, graph: Any, record: dict, floor_of: dict[str, int], f: int,
                 run_info: dict[str, Any], number: int) -> None:
     """One floor of one episode: plan, graph edges, both paths (segments touching this floor)."""
-    from crossmap_ros.world.procedural.drawing import draw_floor
+    from crossmap_ros.world.procedural.drawing import draw_edges, draw_floor
 
     draw_floor(ax, record, f)
-    for a in graph.nodes:
-        for b in graph.neighbors(a):
-            if a < b and f in (floor_of[a], floor_of[b]):
-                pa, pb = graph.position(a), graph.position(b)
-                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#9a9a9a", lw=0.5, zorder=3)
+    draw_edges(ax, graph, floor_of, f, color="#9a9a9a", width=0.5)
     episode = run_info["episode"]
     styles = ((episode.path, "#2ca02c", "-", 5.0, "reference"), (run_info["path"], "#d62728", "--", 2.2, "driven"))
     for path, color, style, width, label in styles:  # the wide reference stays visible under the driven path

@@ -19,7 +19,7 @@ import torch
 from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_index
 from .checkpoint import load_model
 from .language import InstructionTokenizer
-from .precision import check_precision
+from .precision import check_precision, dtype_of
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ class NavigationPolicy:
         autocast region would re-cast every weight at every step."""
         check_precision(precision, device)
         self.device = torch.device(device)
-        self.dtype = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}[precision]
+        self.dtype = dtype_of(precision)
         self.model = model.to(self.device, self.dtype).eval()
         self.config = model.config  # type: ignore[attr-defined]
         self.tokenizer = InstructionTokenizer(self.config.max_tokens)

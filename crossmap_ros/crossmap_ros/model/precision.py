@@ -14,7 +14,12 @@ from typing import ContextManager
 import torch
 
 from .config import PRECISIONS
-_DTYPES = {"bf16": torch.bfloat16, "fp16": torch.float16}
+_DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+def dtype_of(precision: str) -> torch.dtype:
+    """The torch dtype a precision computes in."""
+    return _DTYPES[precision]
 
 
 def check_precision(precision: str, device: torch.device | str) -> None:
@@ -30,7 +35,7 @@ def autocast(precision: str, device: torch.device | str) -> ContextManager:
     check_precision(precision, device)
     if precision == "fp32":
         return contextlib.nullcontext()
-    return torch.autocast(torch.device(device).type, dtype=_DTYPES[precision])
+    return torch.autocast(torch.device(device).type, dtype=dtype_of(precision))
 
 
 def grad_scaler(precision: str, device: torch.device | str) -> torch.amp.GradScaler:

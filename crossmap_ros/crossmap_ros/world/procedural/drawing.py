@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -27,6 +28,15 @@ ROOM_COLOURS = {
 SHORT = {"laundry room": "laundry", "dining room": "dining", "living room": "living", "family room": "family"}
 
 
+def draw_edges(ax: Any, graph: Any, floor_of: dict[str, int], floor: int, color: str, width: float) -> None:
+    """The navigation graph's edges that touch `floor`, each once."""
+    for a in graph.nodes:
+        for b in graph.neighbors(a):
+            if a < b and floor in (floor_of[a], floor_of[b]):
+                pa, pb = graph.position(a), graph.position(b)
+                ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color=color, lw=width, zorder=3)
+
+
 def draw_house(world_dir: str | Path, scan: str, out_png: str | Path, path: Sequence[str] | None = None) -> Path:
     """Draw rooms, walls, doors, objects, viewpoints, edges and an optional path to a PNG."""
     world_dir = Path(world_dir)
@@ -37,11 +47,7 @@ def draw_house(world_dir: str | Path, scan: str, out_png: str | Path, path: Sequ
     fig, axes = plt.subplots(1, floors, figsize=(7.5 * floors, 7.0), squeeze=False)
     for f, ax in enumerate(axes[0]):
         draw_floor(ax, record, f)
-        for a in graph.nodes:
-            for b in graph.neighbors(a):
-                if a < b and f in (floor_of[a], floor_of[b]):
-                    pa, pb = graph.position(a), graph.position(b)
-                    ax.plot([pa[0], pb[0]], [pa[1], pb[1]], color="#7a7a7a", lw=0.7, zorder=3)
+        draw_edges(ax, graph, floor_of, f, color="#7a7a7a", width=0.7)
         pts = [graph.position(v) for v in graph.nodes if floor_of[v] == f]
         ax.scatter([p[0] for p in pts], [p[1] for p in pts], s=12, color="#333333", zorder=4)
         if path:
