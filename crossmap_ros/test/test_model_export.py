@@ -13,7 +13,9 @@ from safetensors import safe_open
 from crossmap_ros.cli import main
 from crossmap_ros.commands import demo
 from crossmap_ros.model.checkpoint import load_model, load_trainer_state, weights_digest
+from crossmap_ros.model.checkpoint import CheckpointError
 from crossmap_ros.model.compact import StoredWeightsError, minilm_word_digest
+from crossmap_ros.model.export import export_pair
 from crossmap_ros.model.language import load_minilm_embeddings
 from crossmap_ros.model.shipped import ENV_VAR, ShippedModelMissing, default_checkpoint, default_speaker
 from crossmap_ros.train.scoring import NavigatorScorer
@@ -83,6 +85,22 @@ def test_card_and_metrics_are_measured_on_the_exported_pair(exported) -> None:
     for needle in ("crossmap train --config tiny (test)", "## Navigator", "val_unseen", "rooms on path",
                    "followability", "Stale check", "crossmap export-model --checkpoint"):
         assert needle in card, needle
+
+
+def test_a_raw_actions_speaker_pairs_with_a_new_cmt_but_an_o_a_speaker_does_not(exported, tmp_path: Path) -> None:
+    """Re-exporting the shipped raw-actions speaker beside a retrained CMT is allowed (it never reads
+    o_a); an o_a speaker beside a CMT it did not learn from is refused."""
+    other, raw = tmp_path / "other", tmp_path / "raw"
+    assert main(["train", "--world", str(exported["world"]), "--config", "tiny", "--updates", "2", "--seed", "1",
+                 "--out", str(other), "--no-progress"]) == 0
+    with pytest.raises(CheckpointError, match="another CMT"):
+        export_pair(other / "best", exported["speaker"], tmp_path / "refused")
+    assert main(["train", "--phase", "speaker", "--speaker-features", "raw_actions", "--speaker-size", "tiny",
+                 "--updates", "2", "--eval-every", "2", "--eval-paths", "4", "--world", str(exported["world"]),
+                 "--out", str(raw), "--no-progress"]) == 0
+    first_cmt, _ = export_pair(exported["run"] / "best", raw / "speaker", tmp_path / "first")
+    cmt_out, speaker_out = export_pair(other / "best", tmp_path / "first" / "speaker", tmp_path / "second")
+    assert load_trainer_state(speaker_out)["cmt_sha256"] == weights_digest(cmt_out) != weights_digest(first_cmt)
 
 
 def test_a_changed_minilm_table_is_refused(exported, tmp_path: Path) -> None:
