@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from train_worlds import make_grid_world
 
-from crossmap_ros.train.dbt_data import (
+from crossmap_ros.train.dbt.data import (
     augmentation_allowed, choose, paths_dataset, spice_filter, success_mask,
 )
 from crossmap_ros.train.env import WorldTables

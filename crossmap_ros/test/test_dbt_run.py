@@ -15,9 +15,9 @@ from train_worlds import make_grid_world
 from crossmap_ros.cli import main
 from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.describe import PathDescriber
-from crossmap_ros.train import dbt as dbt_module
-from crossmap_ros.train.dbt import DBTRun
-from crossmap_ros.train.dbt_config import dbt_preset
+from crossmap_ros.train.dbt import run as dbt_module
+from crossmap_ros.train.dbt.run import DBTRun
+from crossmap_ros.train.dbt.config import dbt_preset
 from crossmap_ros.world.r2r import load_r2r, save_r2r
 
 torch.set_num_threads(1)

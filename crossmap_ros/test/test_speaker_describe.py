@@ -11,8 +11,8 @@ from train_worlds import make_grid_world
 
 from crossmap_ros.cli import main
 from crossmap_ros.model.describe import PathDescriber
-from crossmap_ros.train.dbt import DBTRun
-from crossmap_ros.train.dbt_config import dbt_preset
+from crossmap_ros.train.dbt.run import DBTRun
+from crossmap_ros.train.dbt.config import dbt_preset
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)

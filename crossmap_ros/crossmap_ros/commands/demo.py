@@ -120,7 +120,7 @@ def _check_dependencies() -> None:
         ("torch", "PyTorch is missing: run `bash scripts/setup.sh` (installs the CPU wheel)"),
         ("matplotlib", "matplotlib is missing: pip install matplotlib"),
         ("crossmap_ros.model.describe", "the speaker (model/describe.py) is missing from this checkout"),
-        ("crossmap_ros.train.dbt", "the DBT trainer (train/dbt.py) is missing from this checkout"),
+        ("crossmap_ros.train.dbt.run", "the DBT trainer (train/dbt/run.py) is missing from this checkout"),
         ("crossmap_ros.world.procedural", "the procedural world generator is missing from this checkout"),
     ]
     for module, message in needs:
@@ -173,7 +173,7 @@ def _memory_mapped_features(world_dir: Path) -> Path:
 
 def demo_dbt_config() -> Any:
     """A DBT run sized for ~10 minutes on 2 CPU cores (small CMT and CMS, few updates)."""
-    from crossmap_ros.train.dbt_config import dbt_preset
+    from crossmap_ros.train.dbt.config import dbt_preset
 
     return dbt_preset("ablation", pretrain_updates=80, epochs=2, epoch_updates=40, batch_size=24,
                       speaker_batch_size=24, gt_paths_per_epoch=48, aug_paths_per_epoch=64,
@@ -195,7 +195,7 @@ def _ensure_model(model_dir: Path, world_dir: Path, minutes: float, device: str)
     if found is not None:
         print(f"[demo] model: cached {found[0]}")
         return found
-    from crossmap_ros.train.dbt import DBTRun
+    from crossmap_ros.train.dbt.run import DBTRun
 
     config = demo_dbt_config()
     print(f"[demo] model: training a demo CMT + CMS by DBT ({config.updates} updates, at most "

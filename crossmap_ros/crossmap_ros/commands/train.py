@@ -3,7 +3,7 @@
   crossmap train --world DIR --config small --out DIR [--model cmt|seq2seq]
                  [--ablation none|no_language|no_vision] [--epochs N | --updates N]
                  [--max-minutes M] [--resume] [--nproc 2]
-  crossmap train --phase dbt ...      double back-translation and its ablations (train/dbt_cli.py)
+  crossmap train --phase dbt ...      double back-translation and its ablations (commands/train_dbt.py)
   crossmap train --phase speaker ...  a speaker alone, for a trained CMT (train/speaker_cli.py)
 
 `--nproc N` re-launches the same command under `torchrun --standalone --nproc_per_node N`
@@ -25,7 +25,7 @@ from pathlib import Path
 from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
 from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
-from crossmap_ros.train.dbt_cli import add_dbt_arguments
+from crossmap_ros.commands.train_dbt import add_dbt_arguments
 from crossmap_ros.train.speaker_cli import add_speaker_arguments
 
 
@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
         return _relaunch(args.nproc)
     if args.phase == "dbt":
-        from crossmap_ros.train.dbt_cli import run_dbt
+        from crossmap_ros.commands.train_dbt import run_dbt
 
         return run_dbt(args)
     if args.phase == "speaker":

@@ -15,7 +15,7 @@ import argparse
 import dataclasses
 import json
 
-from crossmap_ros.train.dbt_config import DBT_PRESETS, VARIANTS, dbt_preset, load_dbt_config
+from crossmap_ros.train.dbt.config import DBT_PRESETS, VARIANTS, dbt_preset, load_dbt_config
 
 PHASES = ("nav", "dbt", "speaker")
 
@@ -36,7 +36,7 @@ def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_dbt(args: argparse.Namespace) -> int:
     """Build the config (or reload it on --resume) and run."""
-    from crossmap_ros.train.dbt import DBTRun
+    from crossmap_ros.train.dbt.run import DBTRun
 
     if args.resume and (args.out / "run.json").is_file():
         config = load_dbt_config(args.out)

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
-"""type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt.py)."""
+"""type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
 
 
 @dataclass

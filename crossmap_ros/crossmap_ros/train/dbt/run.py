@@ -42,9 +42,9 @@ from crossmap_ros.outputs import replace_dir
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import CsvLog
-from crossmap_ros.train.dbt_config import DBTConfig
+from crossmap_ros.train.dbt.config import DBTConfig
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
-from crossmap_ros.train.dbt_data import (
+from crossmap_ros.train.dbt.data import (
     Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
     synthetic_dataset,
 )

@@ -1,0 +1,1 @@
+"""Double back-translation (`crossmap train --phase dbt`): config (torch-free), data decisions, the run."""
