@@ -142,7 +142,7 @@ def _speaker_for(checkpoint: Path, scratch: Path) -> tuple[Path, str]:
 
     from crossmap_ros.model.checkpoint import load_model, save_checkpoint
     from crossmap_ros.model.speaker import CrossMapSpeaker
-    from crossmap_ros.train.speaker_training import speaker_config
+    from crossmap_ros.train.speaker.training import speaker_config
 
     copy = scratch / "cmt_with_speaker"
     shutil.copytree(checkpoint, copy)

@@ -249,7 +249,7 @@ def aggregate(args: argparse.Namespace) -> int:
         doc += [
             "## Speakers alone for a trained CMT",
             "",
-            "`crossmap train --phase speaker` (train/speaker_run.py): the navigator is frozen, only the speaker "
+            "`crossmap train --phase speaker` (train/speaker/run.py): the navigator is frozen, only the speaker "
             "trains on ground-truth train paths; the best checkpoint by mean val SPICE-approx is scored on "
             f"{paths} fixed paths per split (greedy). Runs: " + ", ".join(f"`{d}`" for d in args.speaker_runs) + ".",
             "",

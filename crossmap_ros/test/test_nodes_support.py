@@ -89,7 +89,7 @@ def write_speaker_checkpoint(cmt_dir: Path) -> Path:
     """A tiny untrained CrossMap Speaker in `cmt_dir/speaker`, reading that CMT's o_a."""
     from crossmap_ros.model.checkpoint import load_model, save_checkpoint
     from crossmap_ros.model.speaker import CrossMapSpeaker
-    from crossmap_ros.train.speaker_training import speaker_config
+    from crossmap_ros.train.speaker.training import speaker_config
 
     cmt = load_model(cmt_dir)
     config = speaker_config("tiny", action_dim=cmt.config.hidden, max_actions=cmt.config.max_actions)

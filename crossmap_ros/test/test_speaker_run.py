@@ -15,8 +15,8 @@ from crossmap_ros.cli import main
 from crossmap_ros.model.checkpoint import CheckpointError, save_checkpoint, weights_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
-from crossmap_ros.train.speaker_run import SpeakerRun
-from crossmap_ros.train.speaker_run_config import SpeakerRunConfig
+from crossmap_ros.train.speaker.run import SpeakerRun
+from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)

@@ -13,7 +13,7 @@ from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
-from crossmap_ros.train.speaker_training import (
+from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, generate_instructions, mode_for, path_record, speaker_batch, speaker_config,
     speaker_update,
 )

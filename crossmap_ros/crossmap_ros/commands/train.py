@@ -4,7 +4,7 @@
                  [--ablation none|no_language|no_vision] [--epochs N | --updates N]
                  [--max-minutes M] [--resume] [--nproc 2]
   crossmap train --phase dbt ...      double back-translation and its ablations (commands/train_dbt.py)
-  crossmap train --phase speaker ...  a speaker alone, for a trained CMT (train/speaker_cli.py)
+  crossmap train --phase speaker ...  a speaker alone, for a trained CMT (commands/train_speaker.py)
 
 `--nproc N` re-launches the same command under `torchrun --standalone --nproc_per_node N`
 (gloo on CPU, nccl on GPU); `python -m crossmap_ros.train ...` is the torchrun entry point.
@@ -26,7 +26,7 @@ from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
 from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.commands.train_dbt import add_dbt_arguments
-from crossmap_ros.train.speaker_cli import add_speaker_arguments
+from crossmap_ros.commands.train_speaker import add_speaker_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
 
         return run_dbt(args)
     if args.phase == "speaker":
-        from crossmap_ros.train.speaker_cli import run_speaker
+        from crossmap_ros.commands.train_speaker import run_speaker
 
         return run_speaker(args)
     from crossmap_ros.train.trainer import RunOptions, train

@@ -51,7 +51,7 @@ from crossmap_ros.train.dbt.data import (
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
-from crossmap_ros.train.speaker_training import (
+from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config,
     speaker_update,

@@ -28,7 +28,7 @@ from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.data import InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import WorldTables
-from crossmap_ros.train.speaker_run_config import SPEAKER_SIZES
+from crossmap_ros.train.speaker.config import SPEAKER_SIZES
 
 
 

@@ -16,7 +16,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from crossmap_ros.train.speaker_run_config import FEATURES, SPEAKER_SIZES, SpeakerRunConfig
+from crossmap_ros.train.speaker.config import FEATURES, SPEAKER_SIZES, SpeakerRunConfig
 
 
 def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,7 +30,7 @@ def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_speaker(args: argparse.Namespace) -> int:
     """Build the config (or reload it on --resume) and run."""
-    from crossmap_ros.train.speaker_run import SpeakerRun
+    from crossmap_ros.train.speaker.run import SpeakerRun
 
     run_json = args.out / "run.json"
     cmt = args.cmt

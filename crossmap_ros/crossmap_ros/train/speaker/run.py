@@ -38,8 +38,8 @@ from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_sta
 from crossmap_ros.train.curves import CsvLog
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
 from crossmap_ros.train.env import WorldTables
-from crossmap_ros.train.speaker_run_config import SpeakerRunConfig
-from crossmap_ros.train.speaker_training import (
+from crossmap_ros.train.speaker.config import SpeakerRunConfig
+from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
     speaker_batch, speaker_config, speaker_update,
 )
