@@ -57,3 +57,32 @@ def test_from_parts_real_data(shared_data: Path) -> None:
     assert {k: len(v) for k, v in world.splits.items()} == {"train": 4675, "val_seen": 340, "val_unseen": 783}
     assert len(world.split_scans["test"]) == 18 and world.features is None
     assert world.meta["kind"] == "matterport"
+
+
+def _three_scans(root: Path) -> World:
+    """h0 {a, b} and h1 {a, c} share the id a (ids are unique per scan only); h2 {x, y}."""
+    from crossmap_ros.world.graph import load_scans
+
+    for scan, (first, second) in {"h0": ("a", "b"), "h1": ("a", "c"), "h2": ("x", "y")}.items():
+        write_connectivity(root / f"{scan}_connectivity.json", {first: (0, 0, 0), second: (0, 2, 0)},
+                           {first: 1.5, second: 1.5}, [(first, second)])
+    return World(load_scans(root), None, {})
+
+
+def test_scan_of_is_the_one_scan_holding_every_node(tmp_path: Path) -> None:
+    world = _three_scans(tmp_path)
+    assert world.scan_of(["a", "b"]) == "h0"  # a is in two scans; only h0 holds the whole path
+    assert world.scan_of(["c", "a"]) == "h1"
+    assert world.scan_of(("x", "y", "x")) == "h2"
+
+
+@pytest.mark.parametrize(("path", "message"), [
+    (["a"], r"path \['a'\] is in several scans \['h0', 'h1'\]: say which"),
+    (["a", "zz", "qq"], r"no scan holds every node of path \['a', 'zz', 'qq'\]: unknown node id 'zz' and 1 more"),
+    (["b", "zz"], r"no scan holds every node of path \['b', 'zz'\]: unknown node id 'zz'$"),
+    (["b", "c"], r"no scan holds every node of path \['b', 'c'\]: its nodes are in different scans"),
+    ([], "an empty path is in no scan"),
+])
+def test_scan_of_errors_name_the_path(tmp_path: Path, path: list[str], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        _three_scans(tmp_path).scan_of(path)

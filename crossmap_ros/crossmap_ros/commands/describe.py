@@ -9,8 +9,9 @@
 
 C is a CMT checkpoint folder (a DBT run's cmt/); the speaker defaults to C/speaker, which is where
 `crossmap train --phase dbt` puts the CMS it trained with that CMT. Without --checkpoint the
-shipped navigator and speaker are used (crossmap_ros/models/embedded, model/shipped.py). The scan is the one that holds
-the first node unless --scan names it. Unknown nodes and steps that are not edges are errors.
+shipped navigator and speaker are used (crossmap_ros/models/embedded, model/shipped.py). The scan is the one
+that holds every node of the path (`World.scan_of`) unless --scan names it. Unknown nodes and steps that are not
+edges are errors.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     which.add_argument("--all", action="store_true", help="every path of --split, into the R2R file --out")
     parser.add_argument("--out", type=Path, help="with --all: the R2R JSON file to write")
     parser.add_argument("--split", default="val_unseen", help="split of --path-id (default val_unseen)")
-    parser.add_argument("--scan", help="scan of --path (default: the scan that holds its first node)")
+    parser.add_argument("--scan", help="scan of --path (default: the one scan that holds all its nodes)")
     parser.add_argument("--heading", type=float,
                         help="robot heading at the first node, radians (default: the heading of the episode "
                              "with this path, else 0 = facing +y)")
@@ -45,15 +46,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="beam pick divides log-probability by length**P (default model/describe.py's)")
     parser.add_argument("--device", default="cpu")
     parser.set_defaults(func=run)
-
-
-def _scan_of(world, node: str) -> str:
-    scans = [scan for scan, graph in world.graphs.items() if node in graph]
-    if not scans:
-        raise ValueError(f"unknown node id {node!r}: no scan of the world has it")
-    if len(scans) > 1:
-        raise ValueError(f"node id {node!r} is in several scans {scans}; name one with --scan")
-    return scans[0]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -91,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         path = [p.strip() for p in args.path.split(",") if p.strip()]
         if not path:
             raise ValueError("--path names no nodes")
-        scan = args.scan or _scan_of(world, path[0])
+        scan = args.scan or world.scan_of(path)
     if heading is None:
         heading = episode_heading(world, scan, path)
     text = describer.describe(world, scan, path, beam_size=args.beam, heading=heading)

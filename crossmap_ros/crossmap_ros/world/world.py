@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import re
 import statistics
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,27 @@ class World:
         if name not in self.splits:
             raise KeyError(f"world {self.meta.get('name', '?')}: no split {name!r} (have {sorted(self.splits)})")
         return self.splits[name]
+
+    def scan_of(self, path: Sequence[str]) -> str:
+        """The one scan whose graph holds every node of `path` (node ids are unique per scan only).
+
+        ValueError naming the path when it is empty, when no scan holds all of it (an unknown
+        node id, or nodes of different scans) or when several do (then the caller must say which).
+        """
+        if not path:
+            raise ValueError("an empty path is in no scan")
+        scans = [scan for scan, graph in self.graphs.items() if all(node in graph for node in path)]
+        if len(scans) == 1:
+            return scans[0]
+        if scans:
+            raise ValueError(f"path {list(path)} is in several scans {scans}: say which")
+        unknown = [node for node in path if not any(node in graph for graph in self.graphs.values())]
+        if unknown:
+            more = f" and {len(unknown) - 1} more" if len(unknown) > 1 else ""
+            reason = f"unknown node id {unknown[0]!r}{more}"
+        else:
+            reason = "its nodes are in different scans"
+        raise ValueError(f"no scan holds every node of path {list(path)}: {reason}")
 
     @property
     def feature_dim(self) -> int | None:
