@@ -43,7 +43,7 @@ def training_processes() -> int:
     """`crossmap train` processes of anyone on this machine (torchrun workers included)."""
     out = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True, check=True).stdout
     return sum(1 for line in out.splitlines()
-               if ("crossmap train" in line or "-m crossmap_ros.train" in line) and "grep" not in line)
+               if ("crossmap train" in line or "-m crossmap_ros.commands.train" in line) and "grep" not in line)
 
 
 def _minutes_left(deadline: str | None) -> float | None:

@@ -7,7 +7,8 @@
   crossmap train --phase speaker ...  a speaker alone, for a trained CMT (commands/train_speaker.py)
 
 `--nproc N` re-launches the same command under `torchrun --standalone --nproc_per_node N`
-(gloo on CPU, nccl on GPU); `python -m crossmap_ros.train ...` is the torchrun entry point.
+(gloo on CPU, nccl on GPU); `python -m crossmap_ros.commands.train ...` is the torchrun entry point,
+so train/ never imports the CLI.
 """
 
 from __future__ import annotations
@@ -147,15 +148,19 @@ def _relaunch(nproc: int) -> int:
     argv = [a for i, a in enumerate(argv) if a != "--nproc" and (i == 0 or argv[i - 1] != "--nproc")]
     argv = [a for a in argv if not a.startswith("--nproc=")]
     cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={nproc}",
-           "-m", "crossmap_ros.train", *argv]
+           "-m", "crossmap_ros.commands.train", *argv]
     # `-m` puts the working directory first on sys.path; from the repository root its
     # crossmap_ros/ (the ROS package folder) would shadow the Python package.
     return subprocess.call(cmd, env={**os.environ, "PYTHONSAFEPATH": "1"})
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry of `python -m crossmap_ros.train` (what torchrun starts in every process)."""
-    parser = argparse.ArgumentParser(prog="python -m crossmap_ros.train", description=__doc__,
+    """Entry of `python -m crossmap_ros.commands.train` (what torchrun starts in every process)."""
+    parser = argparse.ArgumentParser(prog="python -m crossmap_ros.commands.train", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
