@@ -52,7 +52,7 @@ def lam0(world_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> DBTRun:
 
 
 def test_lambda_zero_admits_generated_data_and_augmentation(lam0: DBTRun) -> None:
-    out = lam0.out
+    out = lam0.folder.out
     epochs = _rows(out / "epochs.csv")
     assert [r["epoch"] for r in epochs] == ["0", "1", "2"]
     assert all(r["aug_enabled_next"] == "1" for r in epochs)  # val SPICE >= 0 always passes
@@ -127,11 +127,11 @@ def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun)
     resumed.run()
     assert resumed.state.update == whole.state.update
     for part in ("cmt", "cmt/speaker"):
-        a = load_file(str(whole.out / part / "model.safetensors"))
+        a = load_file(str(whole.folder.out / part / "model.safetensors"))
         b = load_file(str(tmp_path / "split" / part / "model.safetensors"))
         for name in a:
             torch.testing.assert_close(a[name], b[name], msg=f"{part}: {name}")
-    assert _rows(whole.out / "train.csv")[-1]["cmt_loss"] == _rows(tmp_path / "split" / "train.csv")[-1]["cmt_loss"]
+    assert _rows(whole.folder.out / "train.csv")[-1]["cmt_loss"] == _rows(tmp_path / "split" / "train.csv")[-1]["cmt_loss"]
     assert len(_rows(tmp_path / "split" / "epochs.csv")) == 3
 
 

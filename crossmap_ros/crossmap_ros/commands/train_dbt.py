@@ -12,10 +12,10 @@ what they mean for `crossmap train`; --config, --model, --ablation,
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 
-from crossmap_ros.train.dbt.config import DBT_PRESETS, VARIANTS, dbt_preset, load_dbt_config
+from crossmap_ros.train.dbt.config import DBT_PRESETS, VARIANTS, DBTConfig, dbt_preset
+from crossmap_ros.train.run_folder import saved_run
 
 PHASES = ("nav", "dbt", "speaker")
 
@@ -38,8 +38,9 @@ def run_dbt(args: argparse.Namespace) -> int:
     """Build the config (or reload it on --resume) and run."""
     from crossmap_ros.train.dbt.run import DBTRun
 
-    if args.resume and (args.out / "run.json").is_file():
-        config = load_dbt_config(args.out)
+    saved = saved_run(args.out, args.resume)
+    if saved is not None:
+        config = DBTConfig.from_dict(saved["dbt_config"])
     else:
         overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
                      "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
@@ -53,5 +54,5 @@ def run_dbt(args: argparse.Namespace) -> int:
         print(json.dumps({k: results[k] for k in ("navigation", "speaker")}, indent=1))
     else:
         print(json.dumps({"stopped_at_update": run.state.update, "resume": "add --resume",
-                          "config": dataclasses.asdict(config)}, indent=1))
+                          "config": config.to_dict()}, indent=1))
     return 0

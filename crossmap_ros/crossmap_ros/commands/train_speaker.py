@@ -16,6 +16,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from crossmap_ros.train.run_folder import saved_run
 from crossmap_ros.train.speaker.config import FEATURES, SPEAKER_SIZES, SpeakerRunConfig
 
 
@@ -32,10 +33,9 @@ def run_speaker(args: argparse.Namespace) -> int:
     """Build the config (or reload it on --resume) and run."""
     from crossmap_ros.train.speaker.run import SpeakerRun
 
-    run_json = args.out / "run.json"
     cmt = args.cmt
-    if args.resume and run_json.is_file():
-        saved = json.loads(run_json.read_text())
+    saved = saved_run(args.out, args.resume)
+    if saved is not None:
         config = SpeakerRunConfig.from_dict(saved["speaker_config"])
         if args.updates is not None:  # extend a finished run, or end a time-boxed one where it is
             config = dataclasses.replace(config, updates=args.updates)
@@ -53,5 +53,5 @@ def run_speaker(args: argparse.Namespace) -> int:
         print(json.dumps(results["speaker"], indent=1))
     else:
         print(json.dumps({"stopped_at_update": run.update, "resume": "add --resume",
-                          "config": dataclasses.asdict(config)}, indent=1))
+                          "config": config.to_dict()}, indent=1))
     return 0

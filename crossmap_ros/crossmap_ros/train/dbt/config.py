@@ -3,28 +3,27 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
+
+from crossmap_ros.train.run_config import RunConfig
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
 
 
 @dataclass
-class DBTConfig:
-    """One DBT/ablation run; `updates` = pretrain_updates + epochs * epoch_updates CMT updates."""
+class DBTConfig(RunConfig):
+    """One DBT/ablation run; `updates` = pretrain_updates + epochs * epoch_updates CMT updates.
+
+    The CMT and the CMS each get an Adam of the shared block (lr, betas, grad_clip: RunConfig).
+    """
 
     variant: str = "dbt"
     model_size: str = "small"
     speaker_size: str = "small"
     batch_size: int = 32
     speaker_batch_size: int = 32
-    lr: float = 5e-4
-    betas: tuple[float, float] = (0.9, 0.999)
-    """Adam's usual betas, as `TrainConfig.betas` (Table 1's printed (0.99, 0.9) learns at half speed)."""
-    grad_clip: float = 5.0
     finetune_teacher_mix: float = 0.5
     """DAgger mixture in fine-tuning rollouts, as `TrainConfig.finetune_teacher_mix`: plain sampled
     fine-tuning unlearns STOP on the embedded world (SR 0.39 to 0.23 in 31 updates, docs/RESULTS.md)."""
@@ -75,13 +74,6 @@ class DBTConfig:
             return 0
         return 1 + (update - self.pretrain_updates) // self.epoch_updates
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> DBTConfig:
-        return cls(**{**data, "betas": tuple(data["betas"])})
-
 
 DBT_PRESETS: dict[str, DBTConfig] = {
     "tiny": DBTConfig(model_size="tiny", speaker_size="tiny", batch_size=6, speaker_batch_size=6,
@@ -100,8 +92,3 @@ def dbt_preset(name: str, **overrides: Any) -> DBTConfig:
     if name not in DBT_PRESETS:
         raise ValueError(f"unknown DBT config {name!r}; choose from {sorted(DBT_PRESETS)}")
     return dataclasses.replace(DBT_PRESETS[name], **overrides)
-
-
-def load_dbt_config(out: Path) -> DBTConfig:
-    """The config of an existing DBT run folder (for --resume)."""
-    return DBTConfig.from_dict(json.loads((Path(out) / "run.json").read_text())["dbt_config"])

@@ -36,27 +36,25 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint, weights_digest
-from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.outputs import replace_dir
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
-from crossmap_ros.train.curves import CsvLog
-from crossmap_ros.train.dbt.config import DBTConfig
 from crossmap_ros.train.data import InstructionDataset, epoch_batches
+from crossmap_ros.train.dbt.config import DBTConfig
 from crossmap_ros.train.dbt.data import (
     Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
     synthetic_dataset,
 )
-from crossmap_ros.train.env import NavEnv, WorldTables
+from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
+from crossmap_ros.train.run_folder import RunFolder
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config,
     speaker_update,
 )
-from crossmap_ros.world.world import World
+from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
 EVAL_SEED = 0
@@ -92,14 +90,12 @@ class DBTRun:
                  resume: bool = False, max_minutes: float | None = None, progress: bool = True,
                  threads: int = 1) -> None:
         torch.set_num_threads(threads)
-        self.config, self.out, self.resume, self.max_minutes, self.progress = config, Path(out), resume, max_minutes, progress
-        self.world_dir = Path(world)
+        self.config, self.resume, self.max_minutes, self.progress = config, resume, max_minutes, progress
+        self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "epochs.csv": EPOCH_FIELDS}, "dbt_state.json")
         self.device = torch.device(device)
-        self.world = World.load(world)
-        self.tables = WorldTables.build(self.world)
-        self.tokenizer = InstructionTokenizer()
-        self.data = {s: InstructionDataset.build(self.world.split(s), self.tokenizer)
-                     for s in ("train", *VAL_SPLITS)}
+        setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
+        self.world_dir, self.world, self.tables = setup.directory, setup.world, setup.tables
+        self.tokenizer, self.data = setup.tokenizer, setup.data
         self.aug_episodes = self.world.splits.get("aug", [])
         self.env = NavEnv(self.tables, config.max_steps)
         c = config
@@ -107,16 +103,14 @@ class DBTRun:
                                        self.tables.feature_dim)
         torch.manual_seed(c.seed)
         self.cmt = build_model("cmt", self.cmt_config).to(self.device)
-        self.cmt_opt = torch.optim.Adam([p for p in self.cmt.parameters() if p.requires_grad],
-                                        lr=c.lr, betas=c.betas)
+        self.cmt_opt = c.adam(self.cmt)
         self.features: PathFeatures | None = None
         self.speaker: CrossMapSpeaker | None = None
         if c.variant in ("dbt", "bt"):
             self.features = CMTPathFeatures(self.cmt) if c.variant == "dbt" else RawPathFeatures()
             dim = self.cmt_config.hidden if c.variant == "dbt" else self.tables.feature_dim + 5
             self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
-            self.speaker_opt = torch.optim.Adam(
-                [p for p in self.speaker.parameters() if p.requires_grad], lr=c.lr, betas=c.betas)
+            self.speaker_opt = c.adam(self.speaker)
         torch.manual_seed(c.seed * 1000 + 1)
         self.generator = torch.Generator().manual_seed(c.seed * 1000 + 7)
         self.state = DBTState()
@@ -125,17 +119,14 @@ class DBTRun:
 
     # ----- lifecycle -------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
-        self.out.mkdir(parents=True, exist_ok=True)
-        if self.resume and (self.out / "last" / "dbt_state.json").is_file():
+        if self.folder.resumable(self.resume):
             self._load()
         else:
-            for name in ("train.csv", "epochs.csv", "results.json"):
-                (self.out / name).unlink(missing_ok=True)
-            run = {"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
-                   "world": str(self.world_dir.resolve())}
-            (self.out / "run.json").write_text(json.dumps(run, indent=1))
-        self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS)
-        self.epoch_log = CsvLog(self.out / "epochs.csv", EPOCH_FIELDS)
+            self.folder.clear()
+            self.folder.write_run({"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
+                                   "world": str(self.world_dir.resolve())})
+        logs = self.folder.open_logs()
+        self.train_log, self.epoch_log = logs["train.csv"], logs["epochs.csv"]
         finished = self._loop()
         return self._finish() if finished else {}
 
@@ -342,7 +333,7 @@ class DBTRun:
     def _finish(self) -> dict[str, Any]:
         """Export the policy (+ speaker) and score them on the fixed final subsets."""
         c, s = self.config, self.state
-        policy = self.out / "cmt"
+        policy = self.folder.out / "cmt"
         save_policy(policy, self.cmt, {"update": s.update, "ablation": "none", "max_steps": c.max_steps,
                                        "variant": c.variant})
         if self.speaker is not None:
@@ -356,22 +347,21 @@ class DBTRun:
             "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
             "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
         }
-        (self.out / "results.json").write_text(json.dumps(results, indent=1))
+        self.folder.write_results(results)
         return results
 
     # ----- checkpoints -----------------------------------------------------------------------
     def _checkpoint(self) -> None:
         """Write last/ atomically: both models + optimizers, counters, pools and RNG states."""
-        tmp = self.out / "last.tmp"
-        save_checkpoint(tmp / "cmt", self.cmt, self.cmt_opt)
-        if self.speaker is not None:
-            save_checkpoint(tmp / "speaker", self.speaker, self.speaker_opt)
-        state = {"state": dataclasses.asdict(self.state), "rng": rng_state(self.generator)}
-        (tmp / "dbt_state.json").write_text(json.dumps(state))
-        replace_dir(tmp, self.out / "last")
+        with self.folder.replacing_last() as tmp:
+            save_checkpoint(tmp / "cmt", self.cmt, self.cmt_opt)
+            if self.speaker is not None:
+                save_checkpoint(tmp / "speaker", self.speaker, self.speaker_opt)
+            state = {"state": dataclasses.asdict(self.state), "rng": rng_state(self.generator)}
+            (tmp / "dbt_state.json").write_text(json.dumps(state))
 
     def _load(self) -> None:
-        last = self.out / "last"
+        last = self.folder.last
         self.cmt.load_state_dict(load_model(last / "cmt", self.device).state_dict())
         load_optimizer_state(last / "cmt", self.cmt_opt, self.device)
         if self.speaker is not None:
@@ -380,9 +370,6 @@ class DBTRun:
         saved = json.loads((last / "dbt_state.json").read_text())
         self.state = DBTState(**saved["state"])
         set_rng_state(saved["rng"], self.generator)
-        for name in ("train.csv", "epochs.csv"):
-            path = self.out / name
-            if path.exists():
-                CsvLog(path, TRAIN_FIELDS if name == "train.csv" else EPOCH_FIELDS).truncate_after(self.state.update)
+        self.folder.truncate_logs(self.state.update)
         if self.state.epoch_prepared:
             self._build_synthetic()

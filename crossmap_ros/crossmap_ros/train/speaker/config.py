@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.train.run_config import RunConfig
 
 SPEAKER_SIZES = ("tiny", "small", "paper")
 FEATURES = ("cmt_o_a", "raw_actions")
@@ -13,15 +13,12 @@ FEATURES = ("cmt_o_a", "raw_actions")
 
 
 @dataclass
-class SpeakerRunConfig:
+class SpeakerRunConfig(RunConfig):
     """One speaker run (the CMT it reads is an argument of `SpeakerRun`, not part of the config)."""
 
     features: str = "cmt_o_a"
     size: str = "small"
     batch_size: int = 32
-    lr: float = 5e-4
-    betas: tuple[float, float] = (0.9, 0.999)
-    grad_clip: float = 5.0
     updates: int = 2000
     eval_every: int = 250
     eval_paths: int = 100
@@ -40,7 +37,3 @@ class SpeakerRunConfig:
             raise ValueError("need updates > 0, eval_every > 0 and batch_size > 0")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SpeakerRunConfig:
-        return cls(**{**data, "betas": tuple(data["betas"])})

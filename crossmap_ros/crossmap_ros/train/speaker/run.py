@@ -17,7 +17,6 @@ Output folder:
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -31,19 +30,16 @@ from crossmap_ros.model.checkpoint import (
     CheckpointError, load_model, load_optimizer_state, load_trainer_state, save_checkpoint, weights_digest,
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
-from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.outputs import replace_dir
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
-from crossmap_ros.train.curves import CsvLog
-from crossmap_ros.train.data import InstructionDataset, epoch_batches
-from crossmap_ros.train.env import WorldTables
+from crossmap_ros.train.data import epoch_batches
+from crossmap_ros.train.run_folder import RunFolder
 from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
     speaker_batch, speaker_config, speaker_update,
 )
-from crossmap_ros.world.world import World
+from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
 TRAIN_FIELDS = ("update", "mode", "loss", "train_seconds")
@@ -58,15 +54,12 @@ class SpeakerRun:
                  device: str = "cpu", resume: bool = False, max_minutes: float | None = None,
                  progress: bool = True, threads: int = 1) -> None:
         torch.set_num_threads(threads)
-        self.config, self.out, self.resume = config, Path(out), resume
+        self.config, self.resume = config, resume
         self.max_minutes, self.progress = max_minutes, progress
+        self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, "speaker_state.json")
         self.device = torch.device(device)
-        self.world_dir = Path(world)
-        self.world = World.load(self.world_dir)
-        self.tables = WorldTables.build(self.world)
-        self.tokenizer = InstructionTokenizer()
-        self.data = {s: InstructionDataset.build(self.world.split(s), self.tokenizer)
-                     for s in ("train", *VAL_SPLITS)}
+        setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
+        self.world_dir, self.tables, self.tokenizer, self.data = setup.directory, setup.tables, setup.tokenizer, setup.data
         self.cmt_dir, self.cmt_digest = None, None
         self.features: PathFeatures = RawPathFeatures()
         dim = self.tables.feature_dim + 5
@@ -76,24 +69,20 @@ class SpeakerRun:
             self.features, dim = CMTPathFeatures(model), model.config.hidden
         torch.manual_seed(config.seed)
         self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps)).to(self.device)
-        self.optimizer = torch.optim.Adam([p for p in self.speaker.parameters() if p.requires_grad],
-                                          lr=config.lr, betas=config.betas)
+        self.optimizer = config.adam(self.speaker)
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
         self.update, self.train_seconds, self.best = 0, 0.0, -1.0
 
     def run(self) -> dict[str, Any]:
-        self.out.mkdir(parents=True, exist_ok=True)
-        if self.resume and (self.out / "last" / "speaker_state.json").is_file():
+        if self.folder.resumable(self.resume):
             self._load()
         else:
-            for name in ("train.csv", "eval.csv", "results.json"):
-                (self.out / name).unlink(missing_ok=True)
-            run = {"speaker_config": dataclasses.asdict(self.config), "world": str(self.world_dir.resolve()),
-                   "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
-                   "cmt_sha256": self.cmt_digest}
-            (self.out / "run.json").write_text(json.dumps(run, indent=1))
-        self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS)
-        self.eval_log = CsvLog(self.out / "eval.csv", EVAL_FIELDS)
+            self.folder.clear()
+            self.folder.write_run({"speaker_config": self.config.to_dict(), "world": str(self.world_dir.resolve()),
+                                   "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
+                                   "cmt_sha256": self.cmt_digest})
+        logs = self.folder.open_logs()
+        self.train_log, self.eval_log = logs["train.csv"], logs["eval.csv"]
         return self._finish() if self._loop() else {}
 
     def _loop(self) -> bool:
@@ -141,7 +130,7 @@ class SpeakerRun:
         improved = mean_spice > self.best
         if improved:
             self.best = mean_spice
-            self._save_speaker(self.out / "speaker")
+            self._save_speaker(self.folder.out / "speaker")
         row: dict[str, Any] = {"update": self.update, "best": int(improved),
                                "train_seconds": f"{self.train_seconds:.1f}"}
         for s in VAL_SPLITS:
@@ -159,31 +148,29 @@ class SpeakerRun:
         evaluated = self.eval_log.rows()
         if not evaluated or int(evaluated[-1]["update"]) < self.update:  # ended between evaluations
             self._evaluate()
-        self.speaker.load_state_dict(load_model(self.out / "speaker", self.device).state_dict())
+        best = self.folder.out / "speaker"
+        self.speaker.load_state_dict(load_model(best, self.device).state_dict())
         results = {"features": self.config.features, "updates": self.update,
-                   "best_update": load_trainer_state(self.out / "speaker")["update"],
+                   "best_update": load_trainer_state(best)["update"],
                    "train_seconds": round(self.train_seconds, 1), "speaker": self._scores(self.config.final_paths)}
-        (self.out / "results.json").write_text(json.dumps(results, indent=1))
+        self.folder.write_results(results)
         return results
 
     def _checkpoint(self) -> None:
-        tmp = self.out / "last.tmp"
-        save_checkpoint(tmp, self.speaker, self.optimizer)
         state = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best,
                  "rng": rng_state(self.generator)}
-        (tmp / "speaker_state.json").write_text(json.dumps(state))
-        replace_dir(tmp, self.out / "last")
+        with self.folder.replacing_last() as tmp:
+            save_checkpoint(tmp, self.speaker, self.optimizer)
+            (tmp / "speaker_state.json").write_text(json.dumps(state))
 
     def _load(self) -> None:
-        last = self.out / "last"
+        last = self.folder.last
         self.speaker.load_state_dict(load_model(last, self.device).state_dict())
         load_optimizer_state(last, self.optimizer, self.device)
         state = json.loads((last / "speaker_state.json").read_text())
         self.update, self.train_seconds, self.best = state["update"], state["train_seconds"], state["best"]
         set_rng_state(state["rng"], self.generator)
-        for name, fields in (("train.csv", TRAIN_FIELDS), ("eval.csv", EVAL_FIELDS)):
-            if (self.out / name).exists():
-                CsvLog(self.out / name, fields).truncate_after(self.update)
+        self.folder.truncate_logs(self.update)
 
 
 def _load_cmt(cmt: Path | None, feature_dim: int, device: torch.device) -> tuple[Path, CrossMapTransformer]:
