@@ -98,6 +98,22 @@ def test_step_by_step_equals_teacher_forced() -> None:
             assert cache.length == t + 1
 
 
+def test_action_features_are_forward_o_a_of_the_action_tokens_alone() -> None:
+    """The speaker's input: o_a of the action tokens, equal to forward's for any instruction and
+    panorama, zero at padded steps, in eval mode without gradient; the training mode survives."""
+    model = CrossMapTransformer(tiny_config()).train()
+    batch, _ = random_batch(seed=4)
+    o_a = model.action_features(batch.action_inputs, batch.step_mask)
+    assert model.training and not o_a.requires_grad
+    other, _ = random_batch(seed=9)  # another instruction and other panoramas, same actions
+    other.action_inputs, other.step_mask = batch.action_inputs, batch.step_mask
+    with torch.no_grad():
+        want = model.eval()(other).o_a
+    valid = batch.step_mask
+    torch.testing.assert_close(o_a[valid], want[valid], atol=1e-5, rtol=0)
+    assert not o_a[~valid].any()
+
+
 def test_step_beyond_max_actions_raises() -> None:
     model = CrossMapTransformer(tiny_config(max_actions=2)).eval()
     batch, _ = random_batch(t=3, lengths=(3, 3, 3))

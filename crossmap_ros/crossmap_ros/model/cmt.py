@@ -13,12 +13,15 @@ candidate edges, F view feature size, L = 42 tokens, D = config.hidden.
     model.step(text, views (B,36,F), view_angles (B,36,4), cand_feats (B,C,F),
                cand_angles (B,C,5), cand_mask (B,C), action_input (B,F+5), cache=None)
         -> (logits (B,1+C), o_a (B,D), ActionCache)
+    model.action_features(action_inputs (B,T,F+5), step_mask (B,T)) -> o_a (B,T,D)
 
 Logits: index 0 = STOP, 1 + j = candidate j; padded candidates are -inf. `step_mask` must be a
 prefix (steps 0..len-1 valid); the encoders only run on valid steps, and outputs at padded steps
 are not meaningful (targets there must be -100). action_inputs[:, t] is the token of the action
 taken at step t-1 (view feature toward the traversed edge ++ [cos th, sin th, cos ph, sin ph,
-rho] relative to the heading at step t-1); action_inputs[:, 0] is zeros (start).
+rho] relative to the heading at step t-1); action_inputs[:, 0] is zeros (start). All angle
+inputs are encoded by `world.geometry` (view_angle_features_batch, candidate_angle_features_batch),
+the one encoder that the training env, the robot's step and the speaker's path tokens share.
 
 Cross-modal path masking (pre-training), precisely: the action token at position m >= 1 is the
 ground-truth action a(m-1) = targets[:, m-1] taken at step m-1. Masking replaces that token's
@@ -35,7 +38,9 @@ candidates and action tokens of that episode (as in EnvDrop: the same "environme
 differently); in `step` the mask is drawn in `encode_text` and kept in TextMemory.
 
 Changes since the first commit: class attribute `supports_path_masking` (True here, False on
-the Seq2Seq baseline, which has the same interface otherwise).
+the Seq2Seq baseline, which has the same interface otherwise); public `action_features` (o_a of
+an action-token sequence alone, what the speaker reads), which the speaker used to rebuild from
+the decoder's private parts.
 """
 
 from __future__ import annotations
@@ -47,13 +52,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..world.geometry import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM
 from .config import CMTConfig
 from .language import SubwordEmbedding
 from .layers import CrossModalBlock, KeyValue, SelfBlock, causal_mask, key_mask
-
-NUM_VIEWS = 36
-VIEW_ANGLE_DIM = 4  # cos th, sin th, cos ph, sin ph
-EDGE_ANGLE_DIM = 5  # ... ++ rho (edge length)
 
 
 @dataclass
@@ -244,6 +246,30 @@ class CrossMapTransformer(nn.Module):
         pos = torch.arange(start, start + x.shape[1], device=x.device)
         return self.drop(x + self.action_pos(pos))
 
+    def _first_action_layer(
+        self, action_inputs: torch.Tensor, mask_actions: torch.Tensor | None
+    ) -> torch.Tensor:
+        """o_a (B, T, D): the causal first action-decoder layer over a whole action sequence."""
+        x = self._action_tokens(action_inputs, 0, mask_actions)
+        o_a, _ = self.action_layer1(x, mask=causal_mask(x.shape[1], x.device))
+        return o_a
+
+    @torch.no_grad()
+    def action_features(self, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
+        """o_a (B, T, D) of action tokens (B, T, F+5), in eval mode, zero at padded steps.
+
+        The speaker's input. o_a depends on the action tokens only (the layer is causal
+        self-attention over them), so no instruction or panorama is needed: a path's tokens
+        (`describe.path_action_tokens`, or a training rollout's action_inputs) are enough. The
+        model's training mode is restored afterwards."""
+        was_training = self.training
+        self.eval()
+        try:
+            o_a = self._first_action_layer(action_inputs, None)
+        finally:
+            self.train(was_training)
+        return o_a * step_mask.unsqueeze(-1)
+
     def forward(self, batch: NavBatch, mask_actions: torch.Tensor | None = None) -> NavOutput:
         """Teacher-forced: all T steps at once, encoders on the valid B*T step contexts."""
         b, t = batch.step_mask.shape
@@ -260,10 +286,10 @@ class CrossMapTransformer(nn.Module):
         context = valid_context.new_zeros(b * t, valid_context.shape[-1])
         context = context.index_copy(0, bi * t + ti, valid_context).view(b, t, -1)
 
-        causal = causal_mask(t, views.device)
-        x = self._action_tokens(actions, 0, mask_actions)
-        o_a, _ = self.action_layer1(x, mask=causal)
-        y, _ = self.action_layer2(self.fuse(torch.cat([o_a, context], dim=-1)), mask=causal)
+        o_a = self._first_action_layer(actions, mask_actions)
+        y, _ = self.action_layer2(
+            self.fuse(torch.cat([o_a, context], dim=-1)), mask=causal_mask(t, views.device)
+        )
         h_a = self.action_ln(y)
         logits = self._score(h_a, cand_feats, batch.cand_angles, batch.cand_mask)
         mask_logits = None

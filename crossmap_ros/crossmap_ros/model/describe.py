@@ -2,8 +2,9 @@
 
 What the ROS speaker node calls (no rclpy here). The path is turned into the CMT's action tokens
 exactly as training walks a reference path (view toward each traversed edge ++ [cos th, sin th,
-cos ph, sin ph, rho] relative to the heading before the move; zeros at the start), then into
-o_a(t) by the CMT's first action-decoder layer (or kept raw for a speaker trained without a CMT),
+cos ph, sin ph, rho] relative to the heading before the move, by world.geometry's batched
+encoders, the ones the training env and the robot use; zeros at the start), then into o_a(t) by
+`CrossMapTransformer.action_features` (or kept raw for a speaker trained without a CMT),
 and the speaker decodes the instruction (beam search, or greedy with beam_size 1, with n-gram
 repetition blocking and a length penalty).
 The robot's heading at the first node, when not given, is the heading of the episode whose path
@@ -20,11 +21,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..world.geometry import candidate_angle_features, view_index
+from ..world.geometry import EDGE_ANGLE_DIM, candidate_angle_features_batch, view_indices
 from .checkpoint import CheckpointError, load_model, load_trainer_state, weights_digest
 from .cmt import CrossMapTransformer
 from .language import InstructionTokenizer
-from .layers import causal_mask
 from .speaker import CrossMapSpeaker
 
 FEATURE_KINDS = ("cmt_o_a", "raw_actions")
@@ -34,20 +34,6 @@ the hallway"), while a 3-gram such as "walk into the" may recur legitimately."""
 LENGTH_PENALTY = 1.0
 """The beam's final pick divides summed log-probabilities by length**LENGTH_PENALTY."""
 UNKNOWN_HEADING = 0.0
-
-
-@torch.no_grad()
-def action_features(cmt: CrossMapTransformer, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
-    """o_a (B, T, D) for action tokens (B, T, F+5): the CMT's causal first action layer, eval mode.
-
-    In the CMT, o_a depends on the action tokens only, so no instruction or panorama is needed.
-    """
-    was_training = cmt.training
-    cmt.eval()
-    x = cmt._action_tokens(action_inputs, 0, None)
-    o_a, _ = cmt.action_layer1(x, mask=causal_mask(x.shape[1], x.device))
-    cmt.train(was_training)
-    return o_a * step_mask.unsqueeze(-1)
 
 
 def path_action_tokens(graph: Any, features: Any, path: Sequence[str], heading: float | None = None) -> np.ndarray:
@@ -60,14 +46,17 @@ def path_action_tokens(graph: Any, features: Any, path: Sequence[str], heading: 
     for i, (a, b) in enumerate(zip(path[:-1], path[1:])):
         if not graph.has_edge(a, b):
             raise ValueError(f"step {i}: {a} -> {b} is not an edge of scan {graph.scan}")
-    moves = [graph.relative(a, b) for a, b in zip(path[:-1], path[1:])]
+    moves = np.asarray([graph.relative(a, b) for a, b in zip(path[:-1], path[1:])], dtype=np.float64)
+    edge_heading, edge_elevation, edge_distance = moves.reshape(-1, 3).T
+    start = UNKNOWN_HEADING if heading is None else float(heading)
+    before = np.concatenate([[start], edge_heading])[:-1]  # after a move, the robot faces the edge
     f = features.feature_dim
-    tokens = np.zeros((len(path), f + 5), dtype=np.float32)
-    current = UNKNOWN_HEADING if heading is None else float(heading)
-    for t, ((h, e, d), a) in enumerate(zip(moves, path[:-1])):
-        tokens[t + 1, :f] = features.get(graph.scan, a)[view_index(h, e)]
-        tokens[t + 1, f:] = candidate_angle_features(current, [h], [e], [d])[0]
-        current = h
+    tokens = np.zeros((len(path), f + EDGE_ANGLE_DIM), dtype=np.float32)
+    tokens[1:, f:] = candidate_angle_features_batch(
+        before, edge_heading[:, None], edge_elevation[:, None], edge_distance[:, None]
+    )[:, 0]
+    for t, (node, view) in enumerate(zip(path[:-1], view_indices(edge_heading, edge_elevation)), start=1):
+        tokens[t, :f] = features.get(graph.scan, node)[view]
     return tokens
 
 
@@ -126,7 +115,7 @@ class PathDescriber:
         for i, tokens in enumerate(paths):
             x[i, :len(tokens)] = torch.from_numpy(tokens)
             mask[i, :len(tokens)] = True
-        feats = action_features(self.cmt, x, mask) if self.cmt is not None else x
+        feats = self.cmt.action_features(x, mask) if self.cmt is not None else x
         return self.speaker.generate(feats, mask, self.tokenizer, beam_size, None, self.length_penalty,
                                      self.no_repeat_ngram)
 

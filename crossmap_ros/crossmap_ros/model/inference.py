@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_index
+from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_indices
 from .checkpoint import load_model
 from .language import InstructionTokenizer
 from .precision import check_precision, dtype_of
@@ -123,11 +123,12 @@ class NavigationPolicy:
         if self.steps_taken >= self.config.max_actions:
             self._finished = True
             return Decision(True, None, 0, {"STOP": 1.0}, None, forced=True)
-        toward = [view_index(e.heading, e.elevation) for e in edges]
-        cand_feats = pano[toward].reshape(len(edges), pano.shape[1])
+        # The env's encoding (world.geometry): the view toward each edge ++ its angle features.
+        edge_heading = np.array([e.heading for e in edges], dtype=np.float64)
+        edge_elevation = np.array([e.elevation for e in edges], dtype=np.float64)
+        cand_feats = pano[view_indices(edge_heading, edge_elevation)]
         cand_angles = candidate_angle_features(
-            robot_heading, [e.heading for e in edges], [e.elevation for e in edges],
-            [e.distance for e in edges],
+            robot_heading, edge_heading, edge_elevation, [e.distance for e in edges]
         )
         feats, angles = self._tensor(cand_feats), self._tensor(cand_angles)
         logits, _, self._cache = self.model.step(

@@ -21,7 +21,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .cmt import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM, NavBatch, NavOutput, apply_env_mask
+from ..world.geometry import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM
+from .cmt import NavBatch, NavOutput, apply_env_mask
 from .config import Seq2SeqConfig
 from .language import SubwordEmbedding
 

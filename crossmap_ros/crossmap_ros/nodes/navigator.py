@@ -63,9 +63,9 @@ from crossmap_ros.nodes.common import (
 )
 from crossmap_ros.nodes.rviz import instruction_marker
 from crossmap_ros.nodes.text import for_log, read_instruction
+from crossmap_ros.world.geometry import NUM_VIEWS
 
 Result = FollowInstruction.Result
-NUM_VIEWS = 36
 _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
 _CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
 _PANORAMA_NODES = 64  # panoramas kept, one per node, newest nodes first

@@ -17,15 +17,15 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from crossmap_ros.world.geometry import NUM_VIEWS, view_angle_features, view_index
+from crossmap_ros.world.geometry import (
+    NUM_VIEWS,
+    candidate_angle_features_batch,
+    view_angle_features_batch,
+    view_index,
+)
 
 STOP = 0
 """Action index of STOP; candidate j is action 1 + j."""
-ANGLE_DIM = 5
-"""[cos th, sin th, cos ph, sin ph, distance] per candidate edge."""
-
-_BASE_VIEW_ANGLES = view_angle_features(0.0)
-"""Views relative to heading 0: their cos/sin of absolute heading, rotated per agent below."""
 
 
 @dataclass
@@ -143,20 +143,13 @@ class WorldTables:
         )
 
     def observe(self, nodes: np.ndarray, headings: np.ndarray, blind: bool = False) -> Observation:
-        """Step tensors for K (node, agent heading) pairs; `blind` zeroes all visual features."""
-        cos_h = np.cos(headings, dtype=np.float64)[:, None]
-        sin_h = np.sin(headings, dtype=np.float64)[:, None]
-        base = _BASE_VIEW_ANGLES
-        view_angles = np.empty((len(nodes), NUM_VIEWS, 4), dtype=np.float32)
-        # cos(a - h) and sin(a - h) from the absolute view angle a: same as view_angle_features(h).
-        view_angles[:, :, 0] = base[:, 0] * cos_h + base[:, 1] * sin_h
-        view_angles[:, :, 1] = base[:, 1] * cos_h - base[:, 0] * sin_h
-        view_angles[:, :, 2:] = base[:, 2:]
-        rel = self.cand_heading[nodes] - headings[:, None]
-        elevation = self.cand_elevation[nodes]
-        cand_angles = np.stack(
-            [np.cos(rel), np.sin(rel), np.cos(elevation), np.sin(elevation), self.cand_distance[nodes]], axis=2
-        ).astype(np.float32)
+        """Step tensors for K (node, agent heading) pairs; `blind` zeroes all visual features.
+
+        The angles come from geometry's batched encoders, the ones the robot and the speaker use."""
+        view_angles = view_angle_features_batch(headings)
+        cand_angles = candidate_angle_features_batch(
+            headings, self.cand_heading[nodes], self.cand_elevation[nodes], self.cand_distance[nodes]
+        )
         mask = self.cand_mask[nodes]
         cand_angles[~mask] = 0.0
         if blind:

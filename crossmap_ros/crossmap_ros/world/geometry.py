@@ -12,8 +12,14 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 NUM_VIEWS = 36
+"""Views per panorama; every package reads it from here."""
+VIEW_ANGLE_DIM = 4
+"""[cos th, sin th, cos ph, sin ph] of a view relative to the agent."""
+EDGE_ANGLE_DIM = 5
+"""[cos th, sin th, cos ph, sin ph, distance] of a candidate edge (and of an action token)."""
 HEADINGS_PER_LEVEL = 12
 VIEW_STEP = math.radians(30.0)
 LEVEL_ELEVATIONS = (-VIEW_STEP, 0.0, VIEW_STEP)
@@ -58,8 +64,29 @@ def view_heading_elevation(index: int) -> tuple[float, float]:
     return k * VIEW_STEP, LEVEL_ELEVATIONS[level]
 
 
-_VIEW_HEADINGS = np.array([view_heading_elevation(i)[0] for i in range(NUM_VIEWS)])
-_VIEW_ELEVATIONS = np.array([view_heading_elevation(i)[1] for i in range(NUM_VIEWS)])
+_LEVEL_HEADINGS = np.array([view_heading_elevation(k)[0] for k in range(HEADINGS_PER_LEVEL)])
+"""The 12 absolute view headings, shared by the three levels."""
+_LEVEL_ELEVATION_FEATURES = np.stack(
+    [np.cos(LEVEL_ELEVATIONS), np.sin(LEVEL_ELEVATIONS)], axis=1
+).astype(np.float32)[:, None, :]
+"""(3, 1, 2) [cos ph, sin ph] of each level: the camera is level, so they ignore the agent."""
+
+
+def view_angle_features_batch(agent_headings: npt.ArrayLike) -> np.ndarray:
+    """(K, 36, 4) float32 `view_angle_features` of K agent headings in one call.
+
+    The one encoding of the panorama's angles: the batched training env, the robot's step (K = 1)
+    and the tests all read it, so the policy sees the same numbers in training and on the robot.
+    """
+    h = np.asarray(agent_headings, dtype=np.float64)
+    if h.ndim != 1:
+        raise ValueError(f"agent_headings must be 1-D, got shape {h.shape}")
+    rel = _LEVEL_HEADINGS - h[:, None]  # (K, 12)
+    out = np.empty((len(h), len(LEVEL_ELEVATIONS), HEADINGS_PER_LEVEL, VIEW_ANGLE_DIM), np.float32)
+    out[..., 0] = np.cos(rel)[:, None, :]
+    out[..., 1] = np.sin(rel)[:, None, :]
+    out[..., 2:] = _LEVEL_ELEVATION_FEATURES
+    return out.reshape(len(h), NUM_VIEWS, VIEW_ANGLE_DIM)
 
 
 def view_angle_features(agent_heading: float) -> np.ndarray:
@@ -68,10 +95,38 @@ def view_angle_features(agent_heading: float) -> np.ndarray:
     th = view heading - agent heading (clockwise positive); ph = the view's elevation (the robot
     camera is level, as in the R2R agents that compute these features).
     """
-    rel = _VIEW_HEADINGS - float(agent_heading)
-    return np.stack(
-        [np.cos(rel), np.sin(rel), np.cos(_VIEW_ELEVATIONS), np.sin(_VIEW_ELEVATIONS)], axis=1
-    ).astype(np.float32)
+    return view_angle_features_batch([float(agent_heading)])[0]
+
+
+def candidate_angle_features_batch(
+    agent_headings: npt.ArrayLike,
+    headings: npt.ArrayLike,
+    elevations: npt.ArrayLike,
+    distances: npt.ArrayLike,
+) -> np.ndarray:
+    """(K, C, 5) float32 `candidate_angle_features` of K agents with C edges each, in one call.
+
+    `agent_headings` is (K,); the edge arrays are (K, C). The one encoding of candidate edges
+    (and so of action tokens): the batched env, the robot's step and the speaker's path tokens.
+    Computed in float64 whatever the input precision, then rounded once to float32.
+    """
+    agent = np.asarray(agent_headings, dtype=np.float64)
+    heading = np.asarray(headings, dtype=np.float64)
+    elev = np.asarray(elevations, dtype=np.float64)
+    dist = np.asarray(distances, dtype=np.float64)
+    if not heading.shape == elev.shape == dist.shape or heading.ndim != 2 or agent.shape != heading.shape[:1]:
+        raise ValueError(
+            f"agent_headings must be (K,) and headings, elevations, distances (K, C), got "
+            f"{agent.shape}, {heading.shape}, {elev.shape}, {dist.shape}"
+        )
+    rel = heading - agent[:, None]
+    out = np.empty(heading.shape + (EDGE_ANGLE_DIM,), np.float32)
+    out[..., 0] = np.cos(rel)
+    out[..., 1] = np.sin(rel)
+    out[..., 2] = np.cos(elev)
+    out[..., 3] = np.sin(elev)
+    out[..., 4] = dist
+    return out
 
 
 def candidate_angle_features(
@@ -85,16 +140,13 @@ def candidate_angle_features(
     `headings` and `elevations` are the absolute directions of the edges (e.g. from
     `NavGraph.relative`); th is taken relative to `agent_heading`.
     """
-    rel = np.asarray(headings, dtype=np.float64) - float(agent_heading)
-    elev = np.asarray(elevations, dtype=np.float64)
-    dist = np.asarray(distances, dtype=np.float64)
-    if not rel.shape == elev.shape == dist.shape or rel.ndim != 1:
+    rows = [np.asarray(x, dtype=np.float64) for x in (headings, elevations, distances)]
+    if not rows[0].shape == rows[1].shape == rows[2].shape or rows[0].ndim != 1:
         raise ValueError(
             f"headings, elevations, distances must be 1-D of one length, got "
-            f"{rel.shape}, {elev.shape}, {dist.shape}"
+            f"{rows[0].shape}, {rows[1].shape}, {rows[2].shape}"
         )
-    out = np.stack([np.cos(rel), np.sin(rel), np.cos(elev), np.sin(elev), dist], axis=1)
-    return out.astype(np.float32).reshape(len(rel), 5)
+    return candidate_angle_features_batch([float(agent_heading)], *(r[None] for r in rows))[0]
 
 
 def view_indices(headings: np.ndarray, elevations: np.ndarray) -> np.ndarray:

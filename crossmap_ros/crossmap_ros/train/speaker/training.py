@@ -22,7 +22,6 @@ from torch import nn
 from crossmap_ros.eval.text_metrics import text_scores
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.config import SpeakerConfig
-from crossmap_ros.model.describe import action_features
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.speaker import CrossMapSpeaker
@@ -45,7 +44,7 @@ class CMTPathFeatures:
     cmt: CrossMapTransformer
 
     def __call__(self, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
-        return action_features(self.cmt, action_inputs, step_mask)
+        return self.cmt.action_features(action_inputs, step_mask)
 
 
 class RawPathFeatures:
