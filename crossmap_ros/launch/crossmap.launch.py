@@ -23,13 +23,14 @@ ARGUMENTS = {
     "world": ("", "world directory (world.json, connectivity/, features/)"),
     "checkpoint": ("", "CMT checkpoint directory (with speaker/ for the CMS); empty: the shipped model"),
     "speaker_checkpoint": ("", "CMS checkpoint directory; empty: <checkpoint>/speaker"),
-    "device": ("cpu", "torch device: cpu, cuda, cuda:N"),
+    "device": ("", "torch device: cpu, cuda, cuda:N; empty: the nodes' default (ros2 param describe)"),
     "namespace": ("", "namespace of every node, topic, service and action (e.g. robot1)"),
     "params_file": (str(SHARE / "config" / "crossmap.yaml"), "parameter file (applied before the arguments)"),
     "rviz": ("false", "also start RViz with config/crossmap.rviz"),
     "dds_profile": (str(SHARE / "config" / "fastdds_localhost.xml"),
                     "Fast DDS profile of the nodes (default: 127.0.0.1 only); empty: the environment's"),
 }
+NODE_PARAMETERS = ("world", "checkpoint", "speaker_checkpoint", "device")  # arguments passed on to the nodes
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")  # Fast DDS 2.x, 3.x
 STOPPED_BY_SIGNAL = (0, -2, -15)  # clean exit, SIGINT, SIGTERM: the launch itself is shutting down
 
@@ -47,7 +48,8 @@ def _nodes(context: LaunchContext) -> list[Node]:
     problems = launch_problems(value["world"], value["checkpoint"])
     if problems:
         raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
-    overrides = {name: value[name] for name in ("world", "checkpoint", "speaker_checkpoint", "device")}
+    # Only what was given: an empty argument leaves the node's declared default (the one source of defaults).
+    overrides = {name: value[name] for name in NODE_PARAMETERS if value[name]}
     dds = {variable: value["dds_profile"] for variable in PROFILE_VARIABLES} if value["dds_profile"] else {}
     nodes = [
         Node(package="crossmap_ros", executable=executable, name=name, namespace=value["namespace"],

@@ -117,3 +117,86 @@ def test_launch_with_a_missing_world_fails_before_any_node_starts() -> None:
         PythonLaunchDescriptionSource(str(launch_file)),
         launch_arguments={"world": "/nonexistent", "checkpoint": "/nonexistent"}.items())]))
     assert service.run() == 1
+
+
+def declared_defaults() -> dict[str, dict[str, object]]:
+    """{node: {parameter: default}} read from each node's `declare(self, NAME, DEFAULT, ...)` calls.
+
+    Read from the source (defaults evaluated in the node module's namespace), so no node has to
+    start: the declarations are the one source of defaults, and these tests compare with them.
+    """
+    import ast
+    import importlib
+    import inspect
+
+    declared: dict[str, dict[str, object]] = {}
+    for node, module_name in (("topo_map_server", "map_server"), ("navigator", "navigator"),
+                              ("speaker", "speaker")):
+        module = importlib.import_module(f"crossmap_ros.nodes.{module_name}")
+        calls = [call for call in ast.walk(ast.parse(inspect.getsource(module)))
+                 if isinstance(call, ast.Call) and getattr(call.func, "id", None) == "declare"
+                 and len(call.args) >= 3]
+        declared[node] = {
+            ast.literal_eval(call.args[1]):
+                eval(compile(ast.Expression(call.args[2]), module.__file__, "eval"), vars(module))  # noqa: S307
+            for call in calls}
+    return declared
+
+
+def test_the_shipped_parameter_file_repeats_no_declared_default() -> None:
+    """config/crossmap.yaml holds only deliberate changes, in `/**` (a per-node section would beat -p)."""
+    import yaml
+
+    declared = declared_defaults()
+    assert sum(len(parameters) for parameters in declared.values()) >= 29
+    shipped = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "crossmap.yaml").read_text())
+    assert list(shipped) == ["/**"]
+    for name, value in (shipped["/**"]["ros__parameters"] or {}).items():
+        defaults = [parameters[name] for parameters in declared.values() if name in parameters]
+        assert defaults, f"crossmap.yaml sets {name!r}, which no node declares"
+        assert value not in defaults, f"crossmap.yaml repeats the declared default of {name!r}"
+
+
+def test_name_parameters_default_to_the_shared_relative_names() -> None:
+    """Publisher and subscriber of each stream default to the same name from nodes/names.py."""
+    from crossmap_ros.nodes import names
+
+    declared = declared_defaults()
+    server, navigator, speaker = declared["topo_map_server"], declared["navigator"], declared["speaker"]
+    assert server["panorama_topic"] == navigator["panorama_topic"] == names.PANORAMA
+    assert server["waypoint_topic"] == navigator["waypoint_topic"] == names.WAYPOINT
+    assert navigator["instruction_topic"] == names.INSTRUCTION
+    assert navigator["edges_service"] == f"{names.MAP_SERVER}/{names.ADJACENT_EDGES}"
+    assert server["active_goal_topic"] == f"{names.NAVIGATOR}/{names.ACTIVE_GOAL}"
+    assert speaker["path_topic"] == f"{names.NAVIGATOR}/{names.NAVIGATED_PATH}"
+    assert speaker["service_name"] == names.DESCRIBE_PATH
+    spelled = [value for key, value in vars(names).items() if key.isupper() and isinstance(value, str)]
+    assert len(spelled) >= 16 and not [value for value in spelled if value.startswith(("/", "~"))]  # relative
+
+
+def test_names_live_only_in_the_names_module() -> None:
+    """No node module or the client spells a topic, service or action name itself (node names are
+    also module names, e.g. launching.py's `navigator`, so they are not checked)."""
+    import ast
+
+    from crossmap_ros.nodes import names
+
+    spelled = {value for key, value in vars(names).items() if key.isupper() and isinstance(value, str)}
+    spelled -= {names.MAP_SERVER, names.NAVIGATOR, names.SPEAKER}
+    nodes_dir = Path(names.__file__).parent
+    for source in sorted(nodes_dir.glob("*.py")):
+        if source.name == "names.py":
+            continue
+        literals = {node.value for node in ast.walk(ast.parse(source.read_text()))
+                    if isinstance(node, ast.Constant) and isinstance(node.value, str)}
+        assert not literals & spelled, f"{source.name} spells {sorted(literals & spelled)}: use nodes/names.py"
+        assert not [text for text in literals if text.startswith("~/")], f"{source.name}: use names.private()"
+
+
+def test_rviz_shows_the_servers_private_topics() -> None:
+    from crossmap_ros.nodes import names
+
+    rviz = (Path(__file__).resolve().parents[1] / "config" / "crossmap.rviz").read_text()
+    for node, name in ((names.MAP_SERVER, names.MAP_MARKERS), (names.MAP_SERVER, names.POSE),
+                       (names.MAP_SERVER, names.DRIVEN_PATH), (names.NAVIGATOR, names.INSTRUCTION_MARKER)):
+        assert f"Value: {names.of_node(node, name)}\n" in rviz

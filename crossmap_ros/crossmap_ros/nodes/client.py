@@ -22,6 +22,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 from std_msgs.msg import String
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import (
     ACTION_QOS,
     COMMAND_QOS,
@@ -42,18 +43,19 @@ class ServerUnavailable(TimeoutError):
 class CrossMapClient:
     """Talk to topo_map_server, navigator and speaker (relative names resolve in `namespace`)."""
 
-    def __init__(self, name: str = "crossmap_client", map_server: str = "topo_map_server",
-                 navigator: str = "navigator", describe_service: str = "describe_path",
-                 panorama_topic: str = "panorama", waypoint_topic: str = "next_waypoint",
-                 instruction_topic: str = "nav_instruction", namespace: str = "") -> None:
+    def __init__(self, name: str = "crossmap_client", map_server: str = names.MAP_SERVER,
+                 navigator: str = names.NAVIGATOR, describe_service: str = names.DESCRIBE_PATH,
+                 panorama_topic: str = names.PANORAMA, waypoint_topic: str = names.WAYPOINT,
+                 instruction_topic: str = names.INSTRUCTION, namespace: str = "") -> None:
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = rclpy.create_node(name, namespace=namespace, context=self._context)
-        self._edges = self.node.create_client(GetAdjacentEdges, f"{map_server}/get_adjacent_edges",
+        self._edges = self.node.create_client(GetAdjacentEdges, names.of_node(map_server, names.ADJACENT_EDGES),
                                               qos_profile=SERVICE_QOS)
-        self._reset = self.node.create_client(ResetRobot, f"{map_server}/reset", qos_profile=SERVICE_QOS)
+        self._reset = self.node.create_client(ResetRobot, names.of_node(map_server, names.RESET),
+                                              qos_profile=SERVICE_QOS)
         self._describe = self.node.create_client(DescribePath, describe_service, qos_profile=SERVICE_QOS)
-        self._follow = ActionClient(self.node, FollowInstruction, f"{navigator}/follow_instruction",
+        self._follow = ActionClient(self.node, FollowInstruction, names.of_node(navigator, names.FOLLOW_INSTRUCTION),
                                     feedback_sub_qos_profile=SERVICE_QOS, **ACTION_QOS)
         self._instruction_pub = self.node.create_publisher(String, instruction_topic, COMMAND_QOS)
         self._waypoint_pub = self.node.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
@@ -66,8 +68,9 @@ class CrossMapClient:
         self._navigator_name = self.node.resolve_topic_name(navigator)
         self.node.create_subscription(Panorama, panorama_topic, self._keep(self.panoramas), PANORAMA_QOS)
         self.node.create_subscription(Waypoint, waypoint_topic, self._keep(self.waypoints), COMMAND_QOS)
-        self.node.create_subscription(NavigatedPath, f"{navigator}/path", self._keep(self.paths), LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, DIAGNOSTICS_QOS)
+        self.node.create_subscription(NavigatedPath, names.of_node(navigator, names.NAVIGATED_PATH),
+                                      self._keep(self.paths), LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, DIAGNOSTICS_QOS)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)

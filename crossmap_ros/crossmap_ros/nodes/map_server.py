@@ -28,6 +28,7 @@ from rclpy.node import Node
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import (
     COMMAND_QOS,
     LATCHED_QOS,
@@ -63,7 +64,7 @@ class MapServer(Node):
     """Simulated topological map server: edges service, panorama on arrival, waypoint following."""
 
     def __init__(self) -> None:
-        super().__init__("topo_map_server")
+        super().__init__(names.MAP_SERVER)
         world_dir = declare(self, "world", "", "World directory (world.json, connectivity/, features/).",
                             read_only=True)
         scan = declare(self, "scan", "", "Scan (house) to start in; empty: the world's first scan.",
@@ -74,10 +75,10 @@ class MapServer(Node):
                       read_only=True, limits=(-2.0 * math.pi, 2.0 * math.pi))
         self._speed = declare(self, "speed_mps", 0.0, "Simulated driving speed [m/s]; 0 arrives instantly.",
                               limits=(0.0, 100.0))
-        panorama_topic = declare(self, "panorama_topic", "panorama", "Panorama output topic.", read_only=True)
-        waypoint_topic = declare(self, "waypoint_topic", "next_waypoint", "Waypoint input topic.", read_only=True)
+        panorama_topic = declare(self, "panorama_topic", names.PANORAMA, "Panorama output topic.", read_only=True)
+        waypoint_topic = declare(self, "waypoint_topic", names.WAYPOINT, "Waypoint input topic.", read_only=True)
         self._active_goal_topic = declare(
-            self, "active_goal_topic", "navigator/active_goal",
+            self, "active_goal_topic", names.of_node(names.NAVIGATOR, names.ACTIVE_GOAL),
             "Latched topic on which the navigator announces the goal it drives.", read_only=True)
         self._idle_waypoints = declare(
             self, "idle_waypoints", True, "Accept waypoints without a goal id while no goal is active "
@@ -86,14 +87,15 @@ class MapServer(Node):
         self._world = self._load_world(world_dir)
 
         self._pano_pub = self.create_publisher(Panorama, panorama_topic, PANORAMA_QOS)
-        self._pose_pub = self.create_publisher(PoseStamped, "~/pose", LATCHED_QOS)
-        self._map_pub = self.create_publisher(MarkerArray, "~/map_markers", LATCHED_QOS)
-        self._path_pub = self.create_publisher(PathMsg, "~/driven_path", LATCHED_QOS)
+        self._pose_pub = self.create_publisher(PoseStamped, names.private(names.POSE), LATCHED_QOS)
+        self._map_pub = self.create_publisher(MarkerArray, names.private(names.MAP_MARKERS), LATCHED_QOS)
+        self._path_pub = self.create_publisher(PathMsg, names.private(names.DRIVEN_PATH), LATCHED_QOS)
         # Created before the waypoint subscription: when both are ready, the announcement is taken first.
         self.create_subscription(String, self._active_goal_topic, self._on_active_goal, LATCHED_QOS)
         self.create_subscription(Waypoint, waypoint_topic, self._on_waypoint, COMMAND_QOS)
-        self.create_service(GetAdjacentEdges, "~/get_adjacent_edges", self._on_get_edges, qos_profile=SERVICE_QOS)
-        self.create_service(ResetRobot, "~/reset", self._on_reset, qos_profile=SERVICE_QOS)
+        self.create_service(GetAdjacentEdges, names.private(names.ADJACENT_EDGES), self._on_get_edges,
+                            qos_profile=SERVICE_QOS)
+        self.create_service(ResetRobot, names.private(names.RESET), self._on_reset, qos_profile=SERVICE_QOS)
         self.create_timer(1.0 / MOTION_RATE_HZ, self._on_motion_tick)
 
         self._graph: NavGraph

@@ -45,6 +45,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import (
     ACTION_QOS,
     COMMAND_QOS,
@@ -146,7 +147,7 @@ class Navigator(Node):
     """CMT instruction follower: action server, instruction topic, waypoint publisher, diagnostics."""
 
     def __init__(self) -> None:
-        super().__init__("navigator")
+        super().__init__(names.NAVIGATOR)
         self._checkpoint = declare(self, "checkpoint", "",
                                    "CMT checkpoint directory (config.json + model.safetensors); empty: the shipped model.",
                                    read_only=True)
@@ -160,11 +161,11 @@ class Navigator(Node):
                                         limits=(0.01, 3600.0))
         self._arrival_timeout = declare(self, "arrival_timeout_s", 10.0, "Wait for the panorama of a waypoint's node [s].",
                                         limits=(0.01, 3600.0))
-        edges_service = declare(self, "edges_service", "topo_map_server/get_adjacent_edges",
+        edges_service = declare(self, "edges_service", names.of_node(names.MAP_SERVER, names.ADJACENT_EDGES),
                                 "GetAdjacentEdges service of the map server.", read_only=True)
-        panorama_topic = declare(self, "panorama_topic", "panorama", "Panorama input topic.", read_only=True)
-        waypoint_topic = declare(self, "waypoint_topic", "next_waypoint", "Waypoint output topic.", read_only=True)
-        instruction_topic = declare(self, "instruction_topic", "nav_instruction",
+        panorama_topic = declare(self, "panorama_topic", names.PANORAMA, "Panorama input topic.", read_only=True)
+        waypoint_topic = declare(self, "waypoint_topic", names.WAYPOINT, "Waypoint output topic.", read_only=True)
+        instruction_topic = declare(self, "instruction_topic", names.INSTRUCTION,
                                     "Instruction input topic (std_msgs/String).", read_only=True)
         diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of diagnostics messages [s].",
                               limits=(0.01, 3600.0))
@@ -182,14 +183,14 @@ class Navigator(Node):
         group = ReentrantCallbackGroup()
         self._edges = self.create_client(GetAdjacentEdges, edges_service, callback_group=group)
         self._waypoint_pub = self.create_publisher(Waypoint, waypoint_topic, COMMAND_QOS)
-        self._path_pub = self.create_publisher(NavigatedPath, "~/path", LATCHED_QOS)
-        self._active_goal_pub = self.create_publisher(String, "~/active_goal", LATCHED_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", DIAGNOSTICS_QOS)
-        self._marker_pub = self.create_publisher(Marker, "~/instruction_marker", LATCHED_QOS)
+        self._path_pub = self.create_publisher(NavigatedPath, names.private(names.NAVIGATED_PATH), LATCHED_QOS)
+        self._active_goal_pub = self.create_publisher(String, names.private(names.ACTIVE_GOAL), LATCHED_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, names.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._marker_pub = self.create_publisher(Marker, names.private(names.INSTRUCTION_MARKER), LATCHED_QOS)
         self.create_subscription(Panorama, panorama_topic, self._on_panorama, PANORAMA_QOS, callback_group=group)
         self.create_subscription(String, instruction_topic, self._on_instruction, COMMAND_QOS, callback_group=group)
         self._action = ActionServer(
-            self, FollowInstruction, "~/follow_instruction", self._execute_goal,
+            self, FollowInstruction, names.private(names.FOLLOW_INSTRUCTION), self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
             callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, result_timeout=_RESULT_KEPT_S,
             **ACTION_QOS,

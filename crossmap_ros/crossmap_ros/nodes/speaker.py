@@ -2,7 +2,7 @@
 
 An empty request describes the navigator's last path, which the speaker keeps from the latched
 `navigator/path` topic (so it also knows the robot's heading at the start of that path). The scan
-is the one that holds every node of the path; the world is loaded once at start.
+is the one that holds every node of the path (`World.scan_of`); the world is loaded once at start.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from crossmap_interfaces.msg import NavigatedPath
 from crossmap_interfaces.srv import DescribePath
 from rclpy.node import Node
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import (
     LATCHED_QOS,
     SERVICE_QOS,
@@ -31,7 +32,7 @@ class Speaker(Node):
     """DescribePath server over a PathDescriber (CMT + CMS checkpoints) and a world."""
 
     def __init__(self) -> None:
-        super().__init__("speaker")
+        super().__init__(names.SPEAKER)
         world_dir = declare(self, "world", "", "World directory whose node ids paths use.", read_only=True)
         self._checkpoint = declare(self, "checkpoint", "",
                                    "CMT checkpoint directory (the speaker reads its o_a); empty: the shipped model.",
@@ -43,9 +44,10 @@ class Speaker(Node):
         threads = declare(self, "torch_threads", 1, "Torch CPU threads (0: torch's default).",
                           read_only=True, limits=(0, 256))
         self._beam = declare(self, "beam_size", 3, "Beam size of instruction decoding (1: greedy).", limits=(1, 16))
-        path_topic = declare(self, "path_topic", "navigator/path", "Latched last-path topic of the navigator.",
-                             read_only=True)
-        service = declare(self, "service_name", "describe_path", "Name of the DescribePath service.", read_only=True)
+        path_topic = declare(self, "path_topic", names.of_node(names.NAVIGATOR, names.NAVIGATED_PATH),
+                             "Latched last-path topic of the navigator.", read_only=True)
+        service = declare(self, "service_name", names.DESCRIBE_PATH, "Name of the DescribePath service.",
+                          read_only=True)
         follow_parameters(self, {"beam_size": lambda value: setattr(self, "_beam", value)})
         problem = device_problem(device)
         if problem:
@@ -94,12 +96,9 @@ class Speaker(Node):
         response.path = path
         if self._describer is None:
             return self._fail(response, path, self._error)
-        scans = [scan for scan, graph in self._world.graphs.items() if all(node in graph for node in path)]
-        if len(scans) != 1:
-            problem = "no scan holds every node" if not scans else f"the nodes are in several scans {scans}"
-            return self._fail(response, path, f"cannot place path {path}: {problem}")
         try:
-            response.instruction = self._describer.describe(self._world, scans[0], path, self._beam, heading)
+            scan = self._world.scan_of(path)
+            response.instruction = self._describer.describe(self._world, scan, path, self._beam, heading)
         except ValueError as error:
             return self._fail(response, path, str(error))
         response.success = True
