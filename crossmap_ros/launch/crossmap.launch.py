@@ -4,6 +4,8 @@
   ros2 launch crossmap_ros crossmap.launch.py world:=... namespace:=robot1 rviz:=true
 
 The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
+Only the node arguments given are passed on (after params_file), so an empty one leaves the value
+of params_file, else the node's declared default.
 Any node that exits ends the launch (exit code 1 when it failed), so the stack never runs half-started.
 """
 
@@ -16,6 +18,7 @@ from launch.events.process import ProcessExited
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.launching import launch_problems
 
 SHARE = Path(get_package_share_directory("crossmap_ros"))
@@ -55,8 +58,8 @@ def _nodes(context: LaunchContext) -> list[Node]:
         Node(package="crossmap_ros", executable=executable, name=name, namespace=value["namespace"],
              output="screen", parameters=[value["params_file"], overrides], additional_env=dds,
              on_exit=_end_launch)
-        for executable, name in (("map_server", "topo_map_server"), ("navigator", "navigator"),
-                                 ("speaker", "speaker"))
+        for executable, name in (("map_server", names.MAP_SERVER), ("navigator", names.NAVIGATOR),
+                                 ("speaker", names.SPEAKER))
     ]
     if value["rviz"].lower() in ("true", "1", "yes"):
         nodes.append(Node(package="rviz2", executable="rviz2", namespace=value["namespace"], output="screen",
