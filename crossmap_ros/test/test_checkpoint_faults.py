@@ -23,7 +23,7 @@ from crossmap_ros.model.checkpoint import (
     weights_digest,
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
-from crossmap_ros.train.checkpointing import load_policy
+from crossmap_ros.model.policy_loader import load_policy
 
 
 @pytest.fixture()
@@ -43,7 +43,7 @@ def test_truncated_weights_name_the_file(ckpt: Path) -> None:
     with pytest.raises(CheckpointError, match=r"model\.safetensors: not a valid safetensors file \(truncated"):
         load_model(ckpt)
     with pytest.raises(CheckpointError, match=r"model\.safetensors: not a valid safetensors"):
-        load_policy(ckpt, torch.device("cpu"))
+        load_policy(ckpt)
 
 
 def test_truncated_header_and_optimizer(ckpt: Path) -> None:

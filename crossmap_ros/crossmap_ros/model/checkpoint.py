@@ -22,19 +22,11 @@ from torch import nn
 
 from .. import __version__
 from ..outputs import atomic_file, write_text_atomic
-from .cmt import CrossMapTransformer
 from .compact import restore_weights
-from .config import CMTConfig, Seq2SeqConfig, SpeakerConfig
 from .language import TOKENIZER_NAME
-from .seq2seq import Seq2SeqAgent
-from .speaker import CrossMapSpeaker
+from .registry import MODEL_KINDS, kind_of
 
 FORMAT_VERSION = 1
-MODEL_KINDS: dict[str, tuple[type[nn.Module], type]] = {
-    "cmt": (CrossMapTransformer, CMTConfig),
-    "seq2seq": (Seq2SeqAgent, Seq2SeqConfig),
-    "speaker": (CrossMapSpeaker, SpeakerConfig),
-}
 
 
 class CheckpointError(ValueError):
@@ -42,10 +34,10 @@ class CheckpointError(ValueError):
 
 
 def model_kind(model: nn.Module) -> str:
-    for kind, (cls, _) in MODEL_KINDS.items():
-        if type(model) is cls:
-            return kind
-    raise CheckpointError(f"unknown model class {type(model).__name__}; known: {list(MODEL_KINDS)}")
+    kind = kind_of(model)
+    if kind is None:
+        raise CheckpointError(f"unknown model class {type(model).__name__}; known: {list(MODEL_KINDS)}")
+    return kind
 
 
 def _versions() -> dict[str, str]:
@@ -156,7 +148,7 @@ def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
     if kind not in MODEL_KINDS:
         raise CheckpointError(f"{path}: unknown model kind {kind!r}; known: {list(MODEL_KINDS)}")
     try:
-        config = MODEL_KINDS[kind][1].from_dict(meta.get("config"))
+        config = MODEL_KINDS[kind].config_class.from_dict(meta.get("config"))
     except (ValueError, TypeError) as err:
         raise CheckpointError(f"{path}: bad config: {err}") from err
     return kind, config, meta
@@ -166,7 +158,7 @@ def load_model(directory: str | Path, device: str | torch.device = "cpu") -> nn.
     """Build the model from config.json and load model.safetensors; returned in eval mode."""
     directory = Path(directory)
     kind, config, meta = read_config(directory)
-    model = MODEL_KINDS[kind][0](config, pretrained_words=False)
+    model = MODEL_KINDS[kind].model_class(config, pretrained_words=False)
     weights = _load_tensors(directory / "model.safetensors")
     weights = restore_weights(meta, weights, str(directory))  # compact (shipped) checkpoints
     _check_weights(model, weights, directory)

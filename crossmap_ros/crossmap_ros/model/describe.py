@@ -25,6 +25,7 @@ from ..world.geometry import EDGE_ANGLE_DIM, candidate_angle_features_batch, vie
 from .checkpoint import CheckpointError, load_model, load_trainer_state, weights_digest
 from .cmt import CrossMapTransformer
 from .language import InstructionTokenizer
+from .policy_loader import load_policy
 from .speaker import CrossMapSpeaker
 
 FEATURE_KINDS = ("cmt_o_a", "raw_actions")
@@ -76,9 +77,10 @@ class PathDescriber:
     def from_checkpoints(cls, cmt_dir: str | Path, speaker_dir: str | Path | None = None,
                          device: str = "cpu", no_repeat_ngram: int = NO_REPEAT_NGRAM,
                          length_penalty: float = LENGTH_PENALTY) -> PathDescriber:
-        """Load the CMT from `cmt_dir` and the speaker from `speaker_dir` (default cmt_dir/speaker)."""
+        """Load the CMT from `cmt_dir` (model/policy_loader.py) and the speaker from `speaker_dir`
+        (default cmt_dir/speaker), on the CPU: __init__ moves both to `device`, once."""
         speaker_dir = Path(speaker_dir) if speaker_dir is not None else Path(cmt_dir) / "speaker"
-        speaker = load_model(speaker_dir, device)
+        speaker = load_model(speaker_dir)
         if not isinstance(speaker, CrossMapSpeaker):
             raise CheckpointError(f"{speaker_dir}: not a speaker checkpoint")
         state = load_trainer_state(speaker_dir) or {}
@@ -87,7 +89,7 @@ class PathDescriber:
             raise CheckpointError(f"{speaker_dir}: unknown speaker features {kind!r}")
         cmt = None
         if kind == "cmt_o_a":
-            cmt = load_model(cmt_dir, device)
+            cmt = load_policy(cmt_dir).model
             if not isinstance(cmt, CrossMapTransformer):
                 raise CheckpointError(f"{cmt_dir}: the speaker reads CMT o_a, but this is not a CMT")
             if cmt.config.hidden != speaker.config.action_dim:

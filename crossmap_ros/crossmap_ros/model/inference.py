@@ -17,8 +17,10 @@ import numpy as np
 import torch
 
 from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_features, view_indices
-from .checkpoint import load_model
-from .language import InstructionTokenizer
+from .contract import InferenceContract
+from .interface import NavigationModel
+from .language import InstructionTokenizer, blank_instructions
+from .policy_loader import load_policy
 from .precision import check_precision, dtype_of
 
 
@@ -43,23 +45,31 @@ class Decision:
     index: int  # 0 = STOP, 1 + j = edge j
     probabilities: dict[str, float]  # by target_id, plus "STOP"
     heading: float | None = None  # the robot heading after the move (the edge's heading)
-    forced: bool = False  # STOP forced because the episode reached config.max_actions
+    forced: bool = False  # STOP forced because the episode reached the contract's max_steps
 
 
 class NavigationPolicy:
-    """Greedy CMT (or Seq2Seq) policy with a per-episode cache; one instance per robot."""
+    """Greedy CMT (or Seq2Seq) policy with a per-episode cache; one instance per robot.
+
+    It runs the model under its checkpoint's InferenceContract, as `crossmap eval` does: a
+    `no_language` policy reads a blanked instruction, a `no_vision` one zeroed views, and STOP is
+    forced after `max_steps` model calls.
+    """
 
     def __init__(
-        self, model: torch.nn.Module, device: str | torch.device = "cpu", precision: str = "fp32"
+        self, model: NavigationModel, device: str | torch.device = "cpu", precision: str = "fp32",
+        contract: InferenceContract | None = None,
     ) -> None:
         """`precision` bf16 (or fp16 on CUDA) converts the weights themselves: at batch 1 an
-        autocast region would re-cast every weight at every step."""
+        autocast region would re-cast every weight at every step. The model is moved here, once.
+        Without a `contract`, the one of a checkpoint without training info (model/contract.py)."""
         check_precision(precision, device)
         self.device = torch.device(device)
         self.dtype = dtype_of(precision)
         self.model = model.to(self.device, self.dtype).eval()
-        self.config = model.config  # type: ignore[attr-defined]
-        self.tokenizer = InstructionTokenizer(self.config.max_tokens)
+        self.config = model.config
+        self.contract = contract or InferenceContract.of(self.config, {})
+        self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
         self._text = None
         self._cache = None
         self._action = None
@@ -69,10 +79,9 @@ class NavigationPolicy:
     def from_checkpoint(
         cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "fp32"
     ) -> NavigationPolicy:
-        model = load_model(path, device)
-        if not hasattr(model, "step"):
-            raise ValueError(f"{path}: model {type(model).__name__} is not a navigation policy")
-        return cls(model, device, precision)
+        """Load on the CPU (load_policy); __init__ moves it to `device` in `precision` in one step."""
+        loaded = load_policy(path)
+        return cls(loaded.model, device, precision, loaded.contract)
 
     @property
     def steps_taken(self) -> int:
@@ -82,6 +91,8 @@ class NavigationPolicy:
     def reset(self, instruction: str) -> ResetInfo:
         """Start a new episode; ValueError for an empty instruction."""
         enc = self.tokenizer.encode(instruction)
+        if self.contract.blank_language:
+            enc = blank_instructions(enc, self.tokenizer)
         self._text = self.model.encode_text(
             enc.input_ids.to(self.device), enc.attention_mask.to(self.device)
         )
@@ -120,7 +131,9 @@ class NavigationPolicy:
         if self._finished:
             raise RuntimeError("no episode running: call reset(instruction) first")
         pano = self._check(panorama, robot_heading, edges)
-        if self.steps_taken >= self.config.max_actions:
+        if self.contract.blind:
+            pano = np.zeros_like(pano)
+        if self.steps_taken >= self.contract.max_steps:
             self._finished = True
             return Decision(True, None, 0, {"STOP": 1.0}, None, forced=True)
         # The env's encoding (world.geometry): the view toward each edge ++ its angle features.

@@ -104,6 +104,20 @@ class InstructionTokenizer:
         return self._tok.decode(out, skip_special_tokens=True, clean_up_tokenization_spaces=True)
 
 
+def blank_instructions(encoded: EncodedInstructions, tokenizer: InstructionTokenizer) -> EncodedInstructions:
+    """The `no_language` ablation's input: every row reduced to [CLS] [SEP] at the same width.
+
+    Both the evaluation data (train/data.py) and the robot (NavigationPolicy) blank here, so a
+    policy trained without language reads the same tokens wherever it runs; no row is truncated,
+    since no subword is kept.
+    """
+    ids = torch.full_like(encoded.input_ids, tokenizer.pad_id)
+    ids[:, 0], ids[:, 1] = tokenizer.cls_id, tokenizer.sep_id
+    mask = torch.zeros_like(encoded.attention_mask)
+    mask[:, :2] = True
+    return EncodedInstructions(ids, mask, [False] * len(ids))
+
+
 @functools.lru_cache(maxsize=1)
 def load_minilm_embeddings() -> dict[str, torch.Tensor]:
     """MiniLM's embedding tensors: word (30522, 384), position (512, 384), token_type, LayerNorm."""

@@ -3,7 +3,8 @@
 `<out>/last/`: model + optimizer (rank 0) and trainer_state.json (counters and rank 0's RNG
 states); every other rank r writes its RNG states to `rng_rank<r>.json`, so a resumed run
 continues exactly where it stopped. `<out>/best/`: a plain model checkpoint (what the navigator
-and `crossmap eval --checkpoint` load) whose trainer_state.json says how it was trained.
+and `crossmap eval --checkpoint` load through model/policy_loader.load_policy) whose
+trainer_state.json says how it was trained (ablation, max_steps: its inference contract).
 """
 
 from __future__ import annotations
@@ -83,8 +84,3 @@ def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any]) -
     shutil.rmtree(tmp, ignore_errors=True)
     save_checkpoint(tmp, model, trainer_state=train_info)
     replace_dir(tmp, directory)
-
-
-def load_policy(directory: Path, device: torch.device) -> tuple[nn.Module, dict[str, Any]]:
-    """Model (eval mode) and its train_info from a checkpoint folder."""
-    return load_model(directory, device), load_trainer_state(directory) or {}

@@ -9,14 +9,14 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from crossmap_ros.model.config import PRECISIONS, CMTConfig, Seq2SeqConfig
+from crossmap_ros.model import registry
+from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.model.contract import ABLATIONS  # noqa: F401 - the trainer's --ablation choices
 
 if TYPE_CHECKING:
-    from torch import nn
+    from crossmap_ros.model.interface import NavigationModel
 
-MODEL_KINDS = ("cmt", "seq2seq")
-ABLATIONS = ("none", "no_language", "no_vision")
-"""no_language: instruction blanked to CLS + SEP; no_vision: view and candidate features zeroed."""
+MODEL_KINDS = registry.NAVIGATION_KINDS
 
 
 @dataclass
@@ -113,29 +113,21 @@ def preset(name: str) -> TrainConfig:
     return dataclasses.replace(PRESETS[name], model_overrides=dict(PRESETS[name].model_overrides))
 
 
-def model_config(kind: str, config: TrainConfig, view_dim: int) -> CMTConfig | Seq2SeqConfig:
+def model_config(kind: str, config: TrainConfig, view_dim: int) -> Any:
     """The model config for `kind` at the preset's size, with room for `max_steps` actions."""
     if kind not in MODEL_KINDS:
         raise ValueError(f"unknown model {kind!r}; choose from {MODEL_KINDS}")
-    cls = CMTConfig if kind == "cmt" else Seq2SeqConfig
+    entry = registry.MODEL_KINDS[kind]
     if config.model_size == "tiny":
-        base = cls.small(view_dim)
-        tiny = {"hidden": 32, "heads": 2, "ff_dim": 64, "layers": 1} if kind == "cmt" else {"hidden": 32}
-        base = dataclasses.replace(base, **tiny)
+        base = dataclasses.replace(entry.config_class.small(view_dim), **entry.tiny)
     elif config.model_size in ("small", "paper"):
-        base = getattr(cls, config.model_size)(view_dim)
+        base = getattr(entry.config_class, config.model_size)(view_dim)
     else:
         raise ValueError(f"unknown model_size {config.model_size!r}")
     overrides = {"max_actions": max(base.max_actions, config.max_steps), **config.model_overrides}
     return dataclasses.replace(base, **overrides)
 
 
-def build_model(kind: str, model_cfg: CMTConfig | Seq2SeqConfig) -> nn.Module:
-    """Instantiate the navigation model for a config."""
-    if kind == "cmt":
-        from crossmap_ros.model.cmt import CrossMapTransformer
-
-        return CrossMapTransformer(model_cfg)
-    from crossmap_ros.model.seq2seq import Seq2SeqAgent
-
-    return Seq2SeqAgent(model_cfg)
+def build_model(kind: str, model_cfg: Any) -> NavigationModel:
+    """Instantiate the navigation model of `kind` (model/registry.py) for a config."""
+    return registry.MODEL_KINDS[kind].model_class(model_cfg)

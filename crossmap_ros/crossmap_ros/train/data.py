@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from crossmap_ros.model.cmt import NavBatch
-from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.language import InstructionTokenizer, blank_instructions
 from crossmap_ros.train.config import ABLATIONS
 from crossmap_ros.train.env import STOP, EpisodeStart, Observation, WorldTables
 from crossmap_ros.world.r2r import Episode, InstructionItem, expand_instructions
@@ -45,14 +45,9 @@ class InstructionDataset:
         if not items:
             raise ValueError("no instructions in this split")
         encoded = tokenizer.encode([item.instruction for item in items])
-        ids = encoded.input_ids.numpy()
-        mask = encoded.attention_mask.numpy()
         if ablation == "no_language":
-            ids = np.full_like(ids, tokenizer.pad_id)
-            ids[:, 0], ids[:, 1] = tokenizer.cls_id, tokenizer.sep_id
-            mask = np.zeros_like(mask)
-            mask[:, :2] = True
-        return cls(items, ids, mask)
+            encoded = blank_instructions(encoded, tokenizer)
+        return cls(items, encoded.input_ids.numpy(), encoded.attention_mask.numpy())
 
     def __len__(self) -> int:
         return len(self.items)

@@ -93,22 +93,21 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     per-episode metrics. The checkpoint's training ablation (blanked language, zeroed vision) and
     step limit are applied, so a policy is scored under the inputs it was trained with.
     """
-    from crossmap_ros.model.config import MAX_TOKENS
+    from crossmap_ros.model.contract import InferenceContract
     from crossmap_ros.model.language import InstructionTokenizer
-    from crossmap_ros.train.checkpointing import load_policy
+    from crossmap_ros.model.policy_loader import load_policy
     from crossmap_ros.train.env import WorldTables
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)
     tables = WorldTables.build(world)
-    info: dict = {}
-    model = None
+    model, contract = None, InferenceContract()  # a reference agent reads no instruction
     if checkpoint is not None:
-        model, info = load_policy(Path(checkpoint), torch.device(device))
-    ablation = info.get("ablation", "none")
-    max_tokens = model.config.max_tokens if model is not None else MAX_TOKENS  # what it was trained with
-    data = InstructionDataset.build(world.split(split), InstructionTokenizer(max_tokens), ablation)
-    env = NavEnv(tables, max_steps or info.get("max_steps", 15), blind=ablation == "no_vision")
+        policy = load_policy(checkpoint, device)
+        model, contract = policy.model, policy.contract
+    data = InstructionDataset.build(world.split(split), InstructionTokenizer(contract.max_tokens),
+                                    contract.ablation)
+    env = NavEnv(tables, max_steps or contract.max_steps, blind=contract.blind)
     if model is not None:
         with autocast(precision, device):
             trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
@@ -116,7 +115,7 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
         trajectories = reference_trajectories(agent or "shortest", env, data)
     summary, episodes = score(world, split, trajectories)
     write_text_atomic(out, json.dumps(trajectories))
-    report = {"agent": str(checkpoint) if checkpoint else agent, "split": split, "ablation": ablation,
+    report = {"agent": str(checkpoint) if checkpoint else agent, "split": split, "ablation": contract.ablation,
               "aggregate": summary, "episodes": episodes}
     write_text_atomic(metrics_path(out), json.dumps(report, indent=1))
     return summary

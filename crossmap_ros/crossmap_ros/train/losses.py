@@ -13,6 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from crossmap_ros.model.interface import NavigationModel
 from crossmap_ros.train.data import IGNORE, InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.rollout import rollout
@@ -31,7 +32,7 @@ def action_loss(model: nn.Module, rec: StepRecord, data: InstructionDataset, row
     return _masked_ce(model(batch).logits, targets, batch.step_mask & (targets != IGNORE))
 
 
-def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
+def pretrain_loss(model: NavigationModel, env: NavEnv, data: InstructionDataset, rows: np.ndarray,
                   device: torch.device, mask_prob: float, mask_weight: float,
                   generator: torch.Generator) -> torch.Tensor:
     """Teacher forcing + (for models that have it) cross-modal path masking, in ONE forward.
@@ -40,7 +41,7 @@ def pretrain_loss(model: nn.Module, env: NavEnv, data: InstructionDataset, rows:
     token dropout), so one pass gives both losses at half the cost of two passes.
     """
     rec = teacher_forced(env.tables, data, rows, env.max_steps, env.blind)
-    if not (getattr(model, "supports_path_masking", False) and mask_weight > 0):
+    if not (model.supports_path_masking and mask_weight > 0):
         return action_loss(model, rec, data, rows, device)
     batch = rec.to_batch(*data.text(rows, device), device)
     targets = torch.from_numpy(rec.targets).to(device)

@@ -18,7 +18,7 @@ import torch
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
 from crossmap_ros.model.language import InstructionTokenizer
-from crossmap_ros.train.checkpointing import load_policy
+from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories
@@ -30,14 +30,14 @@ class NavigatorScorer:
 
     def __init__(self, world: Any, checkpoint: str | Path, device: str = "cpu", batch_size: int = 64) -> None:
         self.world, self.device, self.batch_size = world, torch.device(device), batch_size
-        self.model, info = load_policy(Path(checkpoint), self.device)
-        self.ablation = info.get("ablation", "none")
-        self.env = NavEnv(WorldTables.build(world), info.get("max_steps", 15), blind=self.ablation == "no_vision")
-        self.tokenizer = InstructionTokenizer()
+        policy = load_policy(checkpoint, self.device)
+        self.model, self.contract = policy.model, policy.contract
+        self.env = NavEnv(WorldTables.build(world), self.contract.max_steps, blind=self.contract.blind)
+        self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
 
     def trajectories(self, episodes: Sequence[Episode], rows: np.ndarray | None = None) -> list[dict]:
         """R2R-format greedy trajectories of every instruction (or of instruction `rows`)."""
-        data = InstructionDataset.build(episodes, self.tokenizer, self.ablation)
+        data = InstructionDataset.build(episodes, self.tokenizer, self.contract.ablation)
         return policy_trajectories(self.model, self.env, data, self.device, self.batch_size, rows)
 
     def score(self, episodes: Sequence[Episode], rows: np.ndarray | None = None) -> dict[str, float]:

@@ -23,9 +23,10 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.precision import autocast, grad_scaler
 from crossmap_ros.train import distributed as dist_utils
-from crossmap_ros.train.checkpointing import has_state, load_policy, load_state, save_policy, save_state
+from crossmap_ros.train.checkpointing import has_state, load_state, save_policy, save_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, CsvLog, plot_curves
 from crossmap_ros.train.augment import augment_dataset, for_update
@@ -257,11 +258,11 @@ class Trainer:
     def _final_evaluation(self) -> dict[str, Any]:
         """Full val splits with the best policy; writes results.json and the trajectories."""
         dist_utils.barrier(self.info)
-        model, info = load_policy(self.out / "best", self.device)
-        results = self._evaluate(model, {split: None for split in self.eval_rows})
+        best = load_policy(self.out / "best", self.device)
+        results = self._evaluate(best.model, {split: None for split in self.eval_rows})
         summary = {
             "model": self.options.model, "ablation": self.options.ablation,
-            "best_update": info["update"],
+            "best_update": best.train_info["update"],
             "updates": self.update, "train_seconds": round(self.train_seconds, 1),
             "world_size": self.info.world_size, "batch_size": self.config.batch_size,
             "splits": {split: res["metrics"] for split, res in results.items()},
