@@ -23,11 +23,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
-from crossmap_ros.outputs import check_output_dir
-from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.commands.train_dbt import add_dbt_arguments
 from crossmap_ros.commands.train_speaker import add_speaker_arguments
+from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.outputs import check_output_dir
+from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
+from crossmap_ros.train.run_folder import saved_run
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,9 +95,8 @@ def _count_instructions(world: Path) -> int:
 
 def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
     """The run's config, model and ablation: from run.json when resuming, else preset + flags."""
-    run_json = args.out / "run.json"
-    if args.resume and run_json.is_file():
-        run = json.loads(run_json.read_text())
+    run = saved_run(args.out, args.resume)
+    if run is not None:
         config, model, ablation = TrainConfig.from_dict(run["train_config"]), run["model"], run["ablation"]
     else:
         config, model, ablation = preset(args.config), args.model, args.ablation
@@ -109,9 +109,8 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
         world_size = int(os.environ.get("WORLD_SIZE", args.nproc))
         config.updates = math.ceil(args.epochs * _count_instructions(args.world) / (config.batch_size * world_size))
     if args.max_tokens is not None:
-        recorded = config.model_overrides.get("max_tokens", MAX_TOKENS)
-        if args.resume and run_json.is_file() and recorded != args.max_tokens:
-            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with {recorded}")
+        if run is not None and config.max_tokens != args.max_tokens:
+            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with {config.max_tokens}")
         config.model_overrides["max_tokens"] = args.max_tokens
     if config.pretrain_updates > config.updates:
         config = dataclasses.replace(config, pretrain_updates=config.updates)

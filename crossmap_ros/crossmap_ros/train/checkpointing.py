@@ -26,6 +26,9 @@ from crossmap_ros.model.checkpoint import (
 )
 from crossmap_ros.outputs import replace_dir
 
+STATE_FILE = "trainer_state.json"
+"""The file of a resumable state folder that holds its counters and RNG states (model/checkpoint.py)."""
+
 
 def rng_state(generator: torch.Generator) -> dict[str, list[int]]:
     """Torch's global RNG (dropout) and the sampling/masking generator, as JSON-able byte lists."""
@@ -55,10 +58,6 @@ def save_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
     else:
         directory.mkdir(parents=True, exist_ok=True)
         (directory / f"rng_rank{rank}.json").write_text(json.dumps(rng_state(generator)))
-
-
-def has_state(directory: Path) -> bool:
-    return (directory / "trainer_state.json").is_file()
 
 
 def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimizer,

@@ -10,8 +10,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from crossmap_ros.model import registry
-from crossmap_ros.model.config import PRECISIONS
-from crossmap_ros.model.contract import ABLATIONS  # noqa: F401 - the trainer's --ablation choices
+from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
+from crossmap_ros.model.contract import ABLATIONS, MAX_STEPS  # ABLATIONS: the trainer's --ablation choices
+from crossmap_ros.train.run_config import RunConfig
 
 if TYPE_CHECKING:
     from crossmap_ros.model.interface import NavigationModel
@@ -20,8 +21,9 @@ MODEL_KINDS = registry.NAVIGATION_KINDS
 
 
 @dataclass
-class TrainConfig:
-    """Everything a training run needs besides the world, the output folder and the device."""
+class TrainConfig(RunConfig):
+    """Everything a training run needs besides the world, the output folder and the device
+    (the Adam block, lr to grad_clip, and the run.json round-trip are RunConfig's)."""
 
     model_size: str = "small"
     """`tiny` (tests), `small` (CPU) or `paper` (Table 1): the model config preset."""
@@ -29,14 +31,6 @@ class TrainConfig:
     """Fields of CMTConfig / Seq2SeqConfig that replace the preset's values."""
     batch_size: int = 32
     """Episodes per update and per process (DDP: the global batch is this x world size)."""
-    lr: float = 5e-4
-    betas: tuple[float, float] = (0.9, 0.999)
-    """Adam's usual betas. Table 1 prints (0.99, 0.9), which breaks Adam's condition
-    beta1 < sqrt(beta2); measured on the embedded world (CMT small, 570 pre-training updates,
-    docs/RESULTS.md) it halves val_unseen SR (0.205 against 0.39), so only the `paper` preset
-    keeps it as printed."""
-    weight_decay: float = 0.0
-    grad_clip: float = 5.0
     updates: int = 3000
     """Total optimizer updates (pre-training + fine-tuning)."""
     pretrain_updates: int = 1000
@@ -49,7 +43,7 @@ class TrainConfig:
     mask_prob: float = 0.15
     """Probability of masking each ground-truth action in path masking."""
     mask_weight: float = 1.0
-    max_steps: int = 15
+    max_steps: int = MAX_STEPS
     """Navigation steps per episode (actions incl. STOP); must not exceed the model's max_actions."""
     eval_every: int = 250
     eval_batch_size: int = 128
@@ -67,8 +61,10 @@ class TrainConfig:
     """Probability that a training instruction is replaced by a spoken-style rewrite (train/augment.py,
     whose vocabulary the robustness evaluation never uses); 0: off."""
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+    @property
+    def max_tokens(self) -> int:
+        """Instruction width of the model and the tokenizer: `--max-tokens`, else the models' default."""
+        return self.model_overrides.get("max_tokens", MAX_TOKENS)
 
     def validate(self) -> TrainConfig:
         """Refuse at the start what would fail mid-run (a period of 0 divides by zero at update 1)."""
@@ -82,12 +78,6 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"train config: {name} must be >= 0, got {getattr(self, name)}")
         return self
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        data = dict(data)
-        data["betas"] = tuple(data["betas"])
-        return cls(**data)
 
 
 PRESETS: dict[str, TrainConfig] = {

@@ -94,20 +94,16 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     step limit are applied, so a policy is scored under the inputs it was trained with.
     """
     from crossmap_ros.model.contract import InferenceContract
-    from crossmap_ros.model.language import InstructionTokenizer
     from crossmap_ros.model.policy_loader import load_policy
-    from crossmap_ros.train.env import WorldTables
-    from crossmap_ros.world.world import World
+    from crossmap_ros.train.training_world import TrainingWorld
 
-    world = World.load(world_dir)
-    tables = WorldTables.build(world)
     model, contract = None, InferenceContract()  # a reference agent reads no instruction
     if checkpoint is not None:
         policy = load_policy(checkpoint, device)
         model, contract = policy.model, policy.contract
-    data = InstructionDataset.build(world.split(split), InstructionTokenizer(contract.max_tokens),
-                                    contract.ablation)
-    env = NavEnv(tables, max_steps or contract.max_steps, blind=contract.blind)
+    setup = TrainingWorld.load(world_dir, (split,), contract.ablation, contract.max_tokens)
+    world, data = setup.world, setup.data[split]
+    env = NavEnv(setup.tables, max_steps or contract.max_steps, blind=contract.blind)
     if model is not None:
         with autocast(precision, device):
             trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)

@@ -22,19 +22,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.precision import autocast, grad_scaler
 from crossmap_ros.train import distributed as dist_utils
-from crossmap_ros.train.checkpointing import has_state, load_state, save_policy, save_state
+from crossmap_ros.train.checkpointing import STATE_FILE, load_state, save_policy, save_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
-from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, CsvLog, plot_curves
+from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, plot_curves
 from crossmap_ros.train.augment import augment_dataset, for_update
-from crossmap_ros.train.data import InstructionDataset, epoch_batches
-from crossmap_ros.train.env import NavEnv, WorldTables
+from crossmap_ros.train.data import epoch_batches
+from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, pretrain_loss
-from crossmap_ros.world.world import World
+from crossmap_ros.train.run_folder import RunFolder
+from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
 
@@ -82,15 +82,12 @@ class Trainer:
                  info: dist_utils.DistInfo) -> None:
         self.config, self.options, self.device, self.info = config, options, device, info
         self.out = Path(options.out)
-        self.world = World.load(options.world)
-        self.tables = WorldTables.build(self.world)
+        self.folder = RunFolder(self.out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, STATE_FILE)
+        setup = TrainingWorld.load(options.world, ("train",), options.ablation, config.max_tokens,
+                                   optional_splits=VAL_SPLITS)
+        self.world, self.tables, self.data = setup.world, setup.tables, setup.data
         self.model_config = model_config(options.model, config, self.tables.feature_dim)
-        tokenizer = InstructionTokenizer(self.model_config.max_tokens)
-        self.data = {
-            split: InstructionDataset.build(self.world.split(split), tokenizer, options.ablation)
-            for split in ("train", *VAL_SPLITS) if split in self.world.splits
-        }
-        self.data["train"] = augment_dataset(self.data["train"], tokenizer, config.language_augment,
+        self.data["train"] = augment_dataset(self.data["train"], setup.tokenizer, config.language_augment,
                                              config.seed, options.ablation)
         blind = options.ablation == "no_vision"
         self.env = NavEnv(self.tables, config.max_steps, blind)
@@ -99,9 +96,7 @@ class Trainer:
         dist_utils.broadcast_parameters(self.model, info)
         torch.manual_seed(config.seed * 1000 + 1 + info.rank)  # per-rank dropout streams
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7 + info.rank)
-        params = [p for p in self.model.parameters() if p.requires_grad]
-        self.optimizer = torch.optim.Adam(params, lr=config.lr, betas=config.betas,
-                                          weight_decay=config.weight_decay)
+        self.optimizer = config.adam(self.model)
         self.scaler = grad_scaler(config.precision, device)
         self.update = 0
         self.train_seconds = 0.0
@@ -122,16 +117,15 @@ class Trainer:
 
     # ----- lifecycle ---------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
-        self.out.mkdir(parents=True, exist_ok=True)
-        if self.options.resume and has_state(self.out / "last"):
+        if self.folder.resumable(self.options.resume):
             self._resume()
         elif self.info.is_main:
-            for name in ("train.csv", "eval.csv"):
-                (self.out / name).unlink(missing_ok=True)
+            self.folder.clear()
+        self.train_log = self.eval_log = None
         if self.info.is_main:  # the effective config (a resume may extend updates or phases)
             self._write_run_json()
-        self.train_log = CsvLog(self.out / "train.csv", TRAIN_FIELDS) if self.info.is_main else None
-        self.eval_log = CsvLog(self.out / "eval.csv", EVAL_FIELDS) if self.info.is_main else None
+            logs = self.folder.open_logs()
+            self.train_log, self.eval_log = logs["train.csv"], logs["eval.csv"]
         self._loop()
         return self._final_evaluation()
 
@@ -141,26 +135,24 @@ class Trainer:
             "world": str(Path(self.options.world).resolve()), "world_size": self.info.world_size,
             "train_config": self.config.to_dict(), "model_config": self.model_config.to_dict(),
         }
-        (self.out / "run.json").write_text(json.dumps(run, indent=1))
+        self.folder.write_run(run)
 
     def _resume(self) -> None:
-        counters = load_state(self.out / "last", self.model, self.optimizer, self.generator,
+        counters = load_state(self.folder.last, self.model, self.optimizer, self.generator,
                               self.info.rank, self.device)
         self.update = counters["update"]
         self.train_seconds = counters["train_seconds"]
         self.best = counters["best"]
         if self.info.is_main:
-            for name, fields in (("train.csv", TRAIN_FIELDS), ("eval.csv", EVAL_FIELDS)):
-                if (self.out / name).exists():
-                    CsvLog(self.out / name, fields).truncate_after(self.update)
+            self.folder.truncate_logs(self.update)
 
     def _checkpoint(self) -> None:
         counters = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best}
         if not self.info.is_main:  # other ranks' RNG files first: rank 0 moves them into place
-            save_state(self.out / "last", self.model, self.optimizer, counters, self.generator, self.info.rank)
+            save_state(self.folder.last, self.model, self.optimizer, counters, self.generator, self.info.rank)
         dist_utils.barrier(self.info)
         if self.info.is_main:
-            save_state(self.out / "last", self.model, self.optimizer, counters, self.generator, 0)
+            save_state(self.folder.last, self.model, self.optimizer, counters, self.generator, 0)
         dist_utils.barrier(self.info)
 
     # ----- training ----------------------------------------------------------------------
@@ -270,6 +262,6 @@ class Trainer:
         if self.info.is_main:
             for split, res in results.items():
                 (self.out / f"trajectories_{split}.json").write_text(json.dumps(res["trajectories"]))
-            (self.out / "results.json").write_text(json.dumps(summary, indent=1))
+            self.folder.write_results(summary)
         return summary
 

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
@@ -41,7 +42,7 @@ class DBTConfig(RunConfig):
     """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
     bt_speaker_updates: int = 0
     """Updates of BT-only's separate speaker (0: one per CMT update, the most the CMS gets in DBT)."""
-    max_steps: int = 15
+    max_steps: int = MAX_STEPS
     eval_episodes: int = 200
     """Instructions per val split for per-epoch CMT evaluation."""
     eval_paths: int = 100

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
 SPEAKER_SIZES = ("tiny", "small", "paper")
@@ -24,7 +25,7 @@ class SpeakerRunConfig(RunConfig):
     eval_paths: int = 100
     """Paths per val split in periodic evaluation (greedy decoding; fixed subset)."""
     final_paths: int = 200
-    max_steps: int = 15
+    max_steps: int = MAX_STEPS
     checkpoint_every: int = 100
     seed: int = 0
     precision: str = "bf16"

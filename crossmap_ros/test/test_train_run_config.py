@@ -1,0 +1,126 @@
+"""One config shape for every training phase: a shared Adam block and a strict run.json round-trip
+that still reads the run.json files written before it (issue 15, item 4)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from crossmap_ros.cli import main
+from crossmap_ros.commands import train as train_command
+from crossmap_ros.train.config import PRESETS, TrainConfig, preset
+from crossmap_ros.train.dbt.config import DBT_PRESETS, DBTConfig, dbt_preset
+from crossmap_ros.train.run_config import RunConfig
+from crossmap_ros.train.speaker.config import SpeakerRunConfig
+
+# The config entries of run.json as the code before RunConfig wrote them (`crossmap train --config
+# paper`, `--phase dbt --dbt-config tiny`, `--phase speaker` with the defaults).
+OLD_TRAIN = {"model_size": "paper", "model_overrides": {}, "batch_size": 50, "lr": 0.0005, "betas": [0.99, 0.9],
+             "weight_decay": 0.0, "grad_clip": 5.0, "updates": 30000, "pretrain_updates": 10000,
+             "finetune_teacher_weight": 0.0, "finetune_teacher_mix": 0.0, "mask_prob": 0.15, "mask_weight": 1.0,
+             "max_steps": 15, "eval_every": 250, "eval_batch_size": 128, "eval_episodes": 0, "checkpoint_every": 100,
+             "log_every": 10, "select_metric": "SR", "seed": 0, "precision": "bf16", "language_augment": 0.0}
+OLD_DBT = {"variant": "dbt", "model_size": "tiny", "speaker_size": "tiny", "batch_size": 6, "speaker_batch_size": 6,
+           "lr": 0.0005, "betas": [0.9, 0.999], "grad_clip": 5.0, "finetune_teacher_mix": 0.5,
+           "finetune_teacher_weight": 1.0, "pretrain_updates": 4, "epochs": 2, "epoch_updates": 3, "mask_prob": 0.15,
+           "lam": 0.0, "gt_paths_per_epoch": 6, "aug_paths_per_epoch": 6, "bt_speaker_updates": 0, "max_steps": 8,
+           "eval_episodes": 8, "eval_paths": 4, "final_episodes": 8, "final_paths": 4, "success_radius": 3.0,
+           "checkpoint_every": 2, "seed": 0}
+OLD_SPEAKER = {"features": "cmt_o_a", "size": "small", "batch_size": 32, "lr": 0.0005, "betas": [0.9, 0.999],
+               "grad_clip": 5.0, "updates": 2000, "eval_every": 250, "eval_paths": 100, "final_paths": 200,
+               "max_steps": 15, "checkpoint_every": 100, "seed": 0, "precision": "bf16"}
+
+
+def test_run_json_of_today_still_loads() -> None:
+    assert TrainConfig.from_dict(OLD_TRAIN) == preset("paper")
+    assert TrainConfig.from_dict(OLD_TRAIN).betas == (0.99, 0.9)
+    assert DBTConfig.from_dict(OLD_DBT) == dbt_preset("tiny")  # weight_decay absent: the default 0
+    assert SpeakerRunConfig.from_dict(OLD_SPEAKER) == SpeakerRunConfig()
+
+
+@pytest.mark.parametrize("config", [*PRESETS.values(), *DBT_PRESETS.values(), SpeakerRunConfig()],
+                         ids=lambda c: type(c).__name__)
+def test_round_trip_through_json(config: RunConfig) -> None:
+    back = type(config).from_dict(json.loads(json.dumps(config.to_dict())))
+    assert back == config and isinstance(back.betas, tuple)
+
+
+@pytest.mark.parametrize("cls", [TrainConfig, DBTConfig, SpeakerRunConfig])
+def test_unknown_keys_are_refused_by_name(cls: type[RunConfig]) -> None:
+    with pytest.raises(ValueError, match=rf"{cls.__name__}: unknown key\(s\) 'betta'"):
+        cls.from_dict({**cls().to_dict(), "betta": [0.9, 0.99]})
+
+
+def test_one_optimizer_block() -> None:
+    block = {f.name for f in dataclasses.fields(RunConfig)}
+    assert block == {"lr", "betas", "weight_decay", "grad_clip"}
+    for cls in (TrainConfig, DBTConfig, SpeakerRunConfig):
+        assert issubclass(cls, RunConfig)
+        assert not block & set(cls.__dict__.get("__annotations__", {})), f"{cls.__name__} redeclares Adam fields"
+
+
+def _train_args(out: Path, *flags: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    train_command.add_arguments(parser)
+    return parser.parse_args(["--world", str(out), "--out", str(out), *flags])
+
+
+def test_nav_resume_reads_todays_run_json(tmp_path: Path) -> None:
+    (tmp_path / "run.json").write_text(json.dumps({"model": "seq2seq", "ablation": "no_vision", "world": "w",
+                                                   "world_size": 1, "train_config": OLD_TRAIN, "model_config": {}}))
+    config, model, ablation = train_command.resolve_config(_train_args(tmp_path, "--resume", "--updates", "30001"))
+    assert (model, ablation, config.updates) == ("seq2seq", "no_vision", 30001)
+    assert dataclasses.replace(config, updates=30000) == preset("paper")
+
+
+def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from crossmap_ros.train.dbt import run as dbt_run
+    from crossmap_ros.train.speaker import run as speaker_run
+
+    seen: dict[str, object] = {}
+
+    class Recorder:
+        def __init__(self, config: object, *args: object, **kwargs: object) -> None:
+            seen[type(config).__name__] = config
+            self.state, self.update = None, 0
+
+        def run(self) -> dict:
+            return {"navigation": {}, "speaker": {}}
+
+    monkeypatch.setattr(dbt_run, "DBTRun", Recorder)
+    monkeypatch.setattr(speaker_run, "SpeakerRun", Recorder)
+    dbt_out, speaker_out = tmp_path / "dbt", tmp_path / "speaker"
+    dbt_out.mkdir()
+    speaker_out.mkdir()
+    (dbt_out / "run.json").write_text(json.dumps({"dbt_config": OLD_DBT, "cmt_config": {}, "world": "w"}))
+    (speaker_out / "run.json").write_text(json.dumps({"speaker_config": OLD_SPEAKER, "world": "w",
+                                                      "cmt": None, "cmt_sha256": None}))
+    for phase, out in (("dbt", dbt_out), ("speaker", speaker_out)):
+        assert main(["train", "--phase", phase, "--world", str(tmp_path), "--out", str(out), "--resume"]) == 0
+    assert seen == {"DBTConfig": dbt_preset("tiny"), "SpeakerRunConfig": SpeakerRunConfig()}
+
+
+def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "run.json").write_text(json.dumps({"model": "cmt", "ablation": "none",
+                                                   "train_config": {**OLD_TRAIN, "lr_decay": 0.5}}))
+    assert main(["train", "--world", str(tmp_path), "--out", str(tmp_path), "--resume"]) == 2
+    assert "TrainConfig: unknown key(s) 'lr_decay'" in capsys.readouterr().err
+
+
+def test_one_max_steps_default() -> None:
+    from crossmap_ros.model.contract import MAX_STEPS, InferenceContract
+
+    assert TrainConfig().max_steps == DBTConfig().max_steps == SpeakerRunConfig().max_steps == MAX_STEPS
+    assert InferenceContract().max_steps == MAX_STEPS
+
+
+def test_tokenizer_width_is_the_models() -> None:
+    """The trainer tokenises at TrainConfig.max_tokens before it builds the model: the two agree."""
+    from crossmap_ros.train.config import MODEL_KINDS, model_config
+
+    for config in (*PRESETS.values(), dataclasses.replace(preset("tiny"), model_overrides={"max_tokens": 64})):
+        assert {model_config(kind, config, 8).max_tokens for kind in MODEL_KINDS} == {config.max_tokens}
