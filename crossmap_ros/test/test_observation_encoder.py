@@ -4,6 +4,7 @@ training env, the robot's step and the speaker's path tokens encode the same obs
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -32,6 +33,7 @@ NEAR_WRAP = [0.0, 1e-9, -1e-9, TWO_PI - 1e-9, TWO_PI, TWO_PI + 1e-9, math.pi, -3
 """Agent headings at and around the 0 / 2*pi wrap, plus a few outside [0, 2*pi)."""
 ATOL = 1e-6
 FEATURE_DIM = 6
+PACKAGE = Path(__file__).resolve().parents[1] / "crossmap_ros"
 
 
 def _headings(rng: np.random.Generator, k: int) -> np.ndarray:
@@ -91,6 +93,20 @@ def test_batched_encoders_reject_mismatched_shapes() -> None:
         candidate_angle_features_batch(np.zeros(3), np.zeros((2, 4)), np.zeros((2, 4)), np.zeros((2, 4)))
     with pytest.raises(ValueError, match=r"\(K,\)"):
         candidate_angle_features_batch(np.zeros(2), np.zeros((2, 4)), np.zeros((2, 3)), np.zeros((2, 4)))
+
+
+def test_one_definition_of_the_encoding() -> None:
+    """NUM_VIEWS is defined in world/geometry.py only; the env, the robot's step and the speaker's
+    tokens do no trigonometry of their own; only the CMT touches its action-decoder internals."""
+    sources = {path.relative_to(PACKAGE).as_posix(): path.read_text() for path in PACKAGE.rglob("*.py")}
+    assert [name for name, text in sources.items() if re.search(r"^NUM_VIEWS\s*=", text, re.M)] == [
+        "world/geometry.py"
+    ]
+    for name in ("train/env.py", "model/describe.py", "model/inference.py"):
+        assert not re.search(r"\b(np|math)\.(cos|sin)\(", sources[name]), name
+    for name, text in sources.items():
+        if name != "model/cmt.py":
+            assert not re.search(r"\.(_action_tokens|_first_action_layer|action_layer1)\b", text), name
 
 
 @pytest.fixture(scope="module")

@@ -55,7 +55,7 @@ def test_observation_matches_geometry_contract(world: World, tables: WorldTables
         n = len(neighbours)
         np.testing.assert_allclose(obs.view_angles[k], view_angle_features(heading), atol=1e-6)
         np.testing.assert_allclose(obs.cand_angles[k, :n], candidate_angle_features(
-            heading, [r[0] for r in rel], [r[1] for r in rel], [r[2] for r in rel]), atol=1e-5)
+            heading, [r[0] for r in rel], [r[1] for r in rel], [r[2] for r in rel]), atol=1e-6)
         feats = world.features.get(scan, vp)
         for j, (h, e, _) in enumerate(rel):
             np.testing.assert_array_equal(obs.cand_feats[k, j], feats[view_index(h, e)])
