@@ -124,3 +124,16 @@ def test_tokenizer_width_is_the_models() -> None:
 
     for config in (*PRESETS.values(), dataclasses.replace(preset("tiny"), model_overrides={"max_tokens": 64})):
         assert {model_config(kind, config, 8).max_tokens for kind in MODEL_KINDS} == {config.max_tokens}
+
+
+def test_the_block_builds_adam_and_clips() -> None:
+    import torch
+
+    model = torch.nn.Linear(2, 1)
+    model.bias.requires_grad_(False)
+    adam = preset("paper").adam(model)
+    assert adam.defaults["betas"] == (0.99, 0.9) and len(adam.param_groups[0]["params"]) == 1
+    for clip, norm in ((0.0, 30.0), (1.0, 1.0)):  # 0: no clipping (DBT used to clip to norm 0)
+        model.weight.grad = torch.tensor([[18.0, 24.0]])
+        dataclasses.replace(preset("tiny"), grad_clip=clip).clip_gradients(model)
+        assert float(model.weight.grad.norm()) == pytest.approx(norm, rel=1e-4)

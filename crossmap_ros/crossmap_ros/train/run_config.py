@@ -41,6 +41,13 @@ class RunConfig:
         params = [p for p in model.parameters() if p.requires_grad]
         return torch.optim.Adam(params, lr=self.lr, betas=self.betas, weight_decay=self.weight_decay)
 
+    def clip_gradients(self, model: nn.Module) -> None:
+        """Scale the model's gradients to norm grad_clip at most (no-op when grad_clip is 0)."""
+        if self.grad_clip > 0:
+            from torch.nn.utils import clip_grad_norm_
+
+            clip_grad_norm_(model.parameters(), self.grad_clip)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-able fields (run.json); `from_dict` reads them back."""
         return dataclasses.asdict(self)

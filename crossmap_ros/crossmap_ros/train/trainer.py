@@ -210,8 +210,7 @@ class Trainer:
         self.scaler.scale(loss).backward()
         dist_utils.average_gradients(self.model, info)
         self.scaler.unscale_(self.optimizer)
-        if c.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), c.grad_clip)
+        c.clip_gradients(self.model)
         self.scaler.step(self.optimizer)
         self.scaler.update()
         return float(loss.item()), phase

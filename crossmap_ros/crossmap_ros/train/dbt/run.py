@@ -169,7 +169,7 @@ class DBTRun:
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), self.config.grad_clip)
+        self.config.clip_gradients(model)
         optimizer.step()
         return float(loss.item())
 
