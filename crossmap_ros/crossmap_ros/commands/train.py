@@ -110,7 +110,8 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
         config.updates = math.ceil(args.epochs * _count_instructions(args.world) / (config.batch_size * world_size))
     if args.max_tokens is not None:
         if run is not None and config.max_tokens != args.max_tokens:
-            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with {config.max_tokens}")
+            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with "
+                             f"{config.max_tokens}")
         config.model_overrides["max_tokens"] = args.max_tokens
     if config.pretrain_updates > config.updates:
         config = dataclasses.replace(config, pretrain_updates=config.updates)

@@ -59,7 +59,8 @@ class SpeakerRun:
         self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, "speaker_state.json")
         self.device = torch.device(device)
         setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
-        self.world_dir, self.tables, self.tokenizer, self.data = setup.directory, setup.tables, setup.tokenizer, setup.data
+        self.world_dir, self.tables = setup.directory, setup.tables
+        self.tokenizer, self.data = setup.tokenizer, setup.data
         self.cmt_dir, self.cmt_digest = None, None
         self.features: PathFeatures = RawPathFeatures()
         dim = self.tables.feature_dim + 5
