@@ -237,7 +237,7 @@ def _run_nodes(world_dir: Path, cmt_dir: Path, speaker_dir: Path, episodes: Sequ
     common = {"world": str(world_dir), "checkpoint": str(cmt_dir), "device": device}
     specs = {
         "map_server": {**common, "scan": first.scan, "start_node": first.path[0]},
-        "navigator": {**common, "max_steps": 15},
+        "navigator": common,
         "speaker": {**common, "speaker_checkpoint": str(speaker_dir)},
     }
     processes = [NodeProcess(name, params, params_file, log_path=logs / f"{name}.log")

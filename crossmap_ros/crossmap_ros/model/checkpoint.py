@@ -157,13 +157,23 @@ def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
 def load_model(directory: str | Path, device: str | torch.device = "cpu") -> nn.Module:
     """Build the model from config.json and load model.safetensors; returned in eval mode."""
     directory = Path(directory)
-    kind, config, meta = read_config(directory)
+    kind, config, _ = read_config(directory)
     model = MODEL_KINDS[kind].model_class(config, pretrained_words=False)
+    return load_weights(directory, model).to(device).eval()
+
+
+def load_weights(directory: str | Path, model: nn.Module) -> nn.Module:
+    """Load a checkpoint's weights into an existing model of the same kind (resume), in place and on
+    the model's device, without building a second model; CheckpointError when they do not fit."""
+    directory = Path(directory)
+    kind, _, meta = read_config(directory)
+    if kind != model_kind(model):
+        raise CheckpointError(f"{directory}: holds a {kind!r} model, not a {model_kind(model)!r} one")
     weights = _load_tensors(directory / "model.safetensors")
     weights = restore_weights(meta, weights, str(directory))  # compact (shipped) checkpoints
     _check_weights(model, weights, directory)
     model.load_state_dict(weights, strict=True)
-    return model.to(device).eval()
+    return model
 
 
 def _check_weights(model: nn.Module, weights: dict[str, torch.Tensor], directory: Path) -> None:

@@ -15,8 +15,8 @@ from .config import MAX_TOKENS
 ABLATIONS = ("none", "no_language", "no_vision")
 """no_language: instruction blanked to CLS + SEP; no_vision: view and candidate features zeroed."""
 MAX_STEPS = 15
-"""Step limit (actions incl. STOP) of a checkpoint whose training info does not give one: the
-training default (train/config.TrainConfig.max_steps)."""
+"""The one step-limit default (actions incl. STOP): every training config's `max_steps`, the
+navigator's `max_steps` parameter, and the limit of a checkpoint whose training info gives none."""
 
 
 @dataclass(frozen=True)

@@ -64,6 +64,7 @@ from crossmap_ros.nodes.common import (
 )
 from crossmap_ros.nodes.rviz import instruction_marker
 from crossmap_ros.nodes.text import for_log, read_instruction
+from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
 Result = FollowInstruction.Result
@@ -155,7 +156,7 @@ class Navigator(Node):
                                read_only=True)
         threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).",
                           read_only=True, limits=(0, 256))
-        self._max_steps = declare(self, "max_steps", 15, "Step limit per instruction when a goal gives 0.",
+        self._max_steps = declare(self, "max_steps", MAX_STEPS, "Step limit per instruction when a goal gives 0.",
                                   limits=(1, 1000))
         self._service_timeout = declare(self, "service_timeout_s", 3.0, "Wait for the edges service (and its answer) [s].",
                                         limits=(0.01, 3600.0))

@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from crossmap_ros.model.checkpoint import (
-    load_model,
+    load_weights,
     load_optimizer_state,
     load_trainer_state,
     read_json,
@@ -64,7 +64,7 @@ def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
                generator: torch.Generator, rank: int, device: torch.device) -> dict[str, Any]:
     """Restore weights, optimizer and this rank's RNGs; returns the counters."""
     state = load_trainer_state(directory)
-    model.load_state_dict(load_model(directory, device).state_dict())
+    load_weights(directory, model)
     load_optimizer_state(directory, optimizer, device)
     if rank == 0:
         rng = state["rng"]

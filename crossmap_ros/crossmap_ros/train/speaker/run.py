@@ -27,7 +27,8 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import (
-    CheckpointError, load_model, load_optimizer_state, load_trainer_state, save_checkpoint, weights_digest,
+    CheckpointError, load_model, load_optimizer_state, load_trainer_state, load_weights, save_checkpoint,
+    weights_digest,
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.speaker import CrossMapSpeaker
@@ -150,7 +151,7 @@ class SpeakerRun:
         if not evaluated or int(evaluated[-1]["update"]) < self.update:  # ended between evaluations
             self._evaluate()
         best = self.folder.out / "speaker"
-        self.speaker.load_state_dict(load_model(best, self.device).state_dict())
+        load_weights(best, self.speaker)
         results = {"features": self.config.features, "updates": self.update,
                    "best_update": load_trainer_state(best)["update"],
                    "train_seconds": round(self.train_seconds, 1), "speaker": self._scores(self.config.final_paths)}
@@ -166,7 +167,7 @@ class SpeakerRun:
 
     def _load(self) -> None:
         last = self.folder.last
-        self.speaker.load_state_dict(load_model(last, self.device).state_dict())
+        load_weights(last, self.speaker)
         load_optimizer_state(last, self.optimizer, self.device)
         state = json.loads((last / "speaker_state.json").read_text())
         self.update, self.train_seconds, self.best = state["update"], state["train_seconds"], state["best"]
