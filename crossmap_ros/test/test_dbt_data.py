@@ -9,9 +9,10 @@ import pytest
 from train_worlds import make_grid_world
 
 from crossmap_ros.train.dbt.data import (
-    augmentation_allowed, choose, paths_dataset, spice_filter, success_mask,
+    augmentation_allowed, choose, paths_dataset, speaker_rows_mask, spice_filter, success_mask,
 )
 from crossmap_ros.train.env import WorldTables
+from crossmap_ros.world.r2r import Episode
 from crossmap_ros.world.world import World
 
 
@@ -32,6 +33,20 @@ def test_success_mask_keeps_only_rollouts_that_end_near_the_goal(tables: WorldTa
     goals = [("g0", "g0_22")] * 4
     assert success_mask(tables, trajectories, goals).tolist() == [True, True, False, False]
     assert success_mask(tables, trajectories, goals, radius=1.0).tolist() == [True, False, False, False]
+
+
+def test_speaker_rows_follow_the_described_route_to_the_goal(tables: WorldTables) -> None:
+    """The CMS learns from a rollout only if it reached the goal along the instruction's route:
+    reaching g0_22 by the other side of the grid square pairs the text with a path it does not
+    describe, so it is left out (nDTW 0.34 < 0.8) unless the route filter is off; stopping one edge short
+    of the goal on the route passes (2 m < 3 m, nDTW 0.88)."""
+    reference = ["g0_00", "g0_01", "g0_02", "g0_12", "g0_22"]
+    episodes = [Episode("p", "g0", reference, 0.0, 8.0, ["north north east east"])] * 4
+    trajectories = [_traj(*reference), _traj("g0_00", "g0_10", "g0_20", "g0_21", "g0_22"),
+                    _traj("g0_00", "g0_01", "g0_02", "g0_12"), _traj("g0_00", "g0_01")]
+    assert speaker_rows_mask(tables, trajectories, episodes).tolist() == [True, False, True, False]
+    assert speaker_rows_mask(tables, trajectories, episodes, min_ndtw=0.0).tolist() == [True, True, True, False]
+    assert speaker_rows_mask(tables, trajectories, episodes, radius=1.0).tolist() == [True, False, False, False]
 
 
 SENTENCES = {

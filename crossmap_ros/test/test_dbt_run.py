@@ -1,4 +1,5 @@
-"""DBT end to end on a tiny world: the lambda gates, the success mask in the loop, exact resume, CLI."""
+"""DBT end to end on a tiny world: the lambda gates, what the CMS learns from, mutual training, the
+human-row stream, exact resume, and every variant through the CLI."""
 
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ from train_worlds import make_grid_world
 from crossmap_ros.cli import main
 from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.describe import PathDescriber
+from crossmap_ros.train import losses as losses_module
+from crossmap_ros.train.data import stream_rows
 from crossmap_ros.train.dbt import run as dbt_module
 from crossmap_ros.train.dbt.run import DBTRun
 from crossmap_ros.train.dbt.config import dbt_preset
@@ -78,40 +81,129 @@ def test_unreachable_lambda_rejects_everything_and_never_augments(world_dir: Pat
     assert all(int(r["synthetic_rows"]) == 0 for r in finetune)
 
 
-def test_speaker_learns_only_from_successful_rollouts(world_dir: Path, tmp_path: Path,
-                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+def test_speaker_learns_only_from_rows_that_pass_the_route_filter(world_dir: Path, tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[tuple[int, int]] = []
-    real_mask = dbt_module.success_mask
+    real_mask, real_loss = dbt_module.speaker_rows_mask, dbt_module.speaker_loss
 
     def every_other_fails(*args, **kwargs) -> np.ndarray:
         ok = real_mask(*args, **kwargs)
         ok[::2] = False  # declare half of the rollouts failed, whatever they did
         return ok
 
-    monkeypatch.setattr(dbt_module, "success_mask", every_other_fails)
+    monkeypatch.setattr(dbt_module, "speaker_rows_mask", every_other_fails)
     run = DBTRun(dbt_preset("tiny", lam=101.0), world_dir, tmp_path / "r", progress=False)
-    real_update = run._speaker_on
 
-    def spy(batch) -> float:
+    def spy(speaker, batch, *args, **kwargs):
         seen.append((run.state.update, batch.features.shape[0]))
-        return real_update(batch)
+        return real_loss(speaker, batch, *args, **kwargs)
 
-    run._speaker_on = spy
+    monkeypatch.setattr(dbt_module, "speaker_loss", spy)
     run.run()
     c = run.config
     finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
     by_update = {u + 1: n for u, n in seen if u >= c.pretrain_updates}
     assert len(finetune) == c.epochs * c.epoch_updates
     for r in finetune:
-        success = int(r["rollout_success"])
-        assert success <= c.batch_size // 2  # the even rows never count
-        assert by_update.get(int(r["update"]), 0) == success
+        passed = int(r["speaker_rows"])
+        assert passed <= c.batch_size // 2  # the even rows never count
+        assert by_update.get(int(r["update"]), 0) == passed
     assert sum(n for u, n in seen if u < c.pretrain_updates) == c.pretrain_updates * c.batch_size
 
-    monkeypatch.setattr(dbt_module, "success_mask", lambda *a, **k: np.zeros(len(a[1]), dtype=bool))
+    monkeypatch.setattr(dbt_module, "speaker_rows_mask", lambda *a, **k: np.zeros(len(a[1]), dtype=bool))
     run = DBTRun(dbt_preset("tiny", lam=101.0, epochs=1), world_dir, tmp_path / "none", progress=False)
     run.run()
-    assert run.state.speaker_steps == c.pretrain_updates  # no success: no CMS update after pre-training
+    assert run.state.speaker_steps == c.pretrain_updates  # no row passed: no CMS update after pre-training
+
+
+def test_teacher_executed_steps_never_feed_the_speaker(world_dir: Path, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """At teacher_mix 1 every DAgger rollout is the teacher's walk; the CMS must still learn only
+    from the CMT's own rollouts (teacher_mix 0), paired with the same rows' instructions."""
+    made: list[tuple[object, float, list[int]]] = []
+    for module in (dbt_module, losses_module):
+        def spy(model, env, data, rows, *args, real=module.rollout, **kwargs):
+            trajectories, rec = real(model, env, data, rows, *args, **kwargs)
+            made.append((rec, kwargs.get("teacher_mix", 0.0), list(rows)))
+            return trajectories, rec
+
+        monkeypatch.setattr(module, "rollout", spy)
+    monkeypatch.setattr(dbt_module, "speaker_rows_mask", lambda t, traj, *a, **k: np.ones(len(traj), dtype=bool))
+    fed: list[tuple[object, list[int]]] = []
+    real_batch = dbt_module.speaker_batch
+
+    def batch_spy(features, rec, data, rows, device):
+        if run.state.update >= run.config.pretrain_updates:
+            fed.append((rec, list(rows)))
+        return real_batch(features, rec, data, rows, device)
+
+    monkeypatch.setattr(dbt_module, "speaker_batch", batch_spy)
+    run = DBTRun(dbt_preset("tiny", lam=101.0, finetune_teacher_mix=1.0), world_dir, tmp_path / "r",
+                 progress=False)
+    run.run()
+    assert len(fed) == run.config.epochs * run.config.epoch_updates
+    for rec, rows in fed:  # made by a rollout without teacher, of the rows whose text it gets
+        assert [(mix, made_rows) for r, mix, made_rows in made if r is rec] == [(0.0, rows)]
+    finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
+    assert all(int(r["rollout_success"]) == run.config.batch_size for r in finetune)  # the DAgger walks
+    assert run.state.speaker_rollout_seconds > 0
+
+
+@pytest.mark.parametrize("mutual", [True, False])
+def test_speaker_loss_reaches_the_cmt_only_when_mutual(world_dir: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch, mutual: bool) -> None:
+    """With the CMT's own loss zeroed, a pre-training step moves the CMT only through the speaker's
+    loss on o_a: when mutual, exactly the layers below o_a (action_in, action_pos, action_layer1)
+    move; frozen, the CMT stays untouched while the speaker learns."""
+    run = DBTRun(dbt_preset("tiny", mutual=mutual), world_dir, tmp_path / "r", progress=False)
+    monkeypatch.setattr(dbt_module, "pretrain_loss",
+                        lambda model, *a, **k: sum(p.sum() for p in model.parameters()) * 0.0)
+    cmt_before = {k: v.clone() for k, v in run.cmt.state_dict().items()}
+    speaker_before = {k: v.clone() for k, v in run.speaker.state_dict().items()}
+    run._pretrain_step()
+    moved = {k for k, v in run.cmt.state_dict().items() if not torch.equal(v, cmt_before[k])}
+    assert any(not torch.equal(v, speaker_before[k]) for k, v in run.speaker.state_dict().items())
+    if mutual:
+        assert any(k.startswith("action_layer1.") for k in moved)
+        assert all(k.startswith(("action_in.", "action_pos.", "action_layer1.")) for k in moved)
+    else:
+        assert moved == set()
+
+
+def test_human_rows_never_repeat_before_all_are_used(world_dir: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Pre-training then fine-tuning with synthetic pairs (a smaller human share): the human rows
+    are one stream, each row drawn once before any repeats."""
+    run = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "r", progress=False)
+    train = run.data["train"]
+    drawn: list[np.ndarray] = []
+    for name in ("pretrain_loss", "finetune_rollout_loss"):
+        def spy(model, env, data, rows, *args, real=getattr(dbt_module, name), **kwargs):
+            if data is train:
+                drawn.append(np.asarray(rows).copy())
+            return real(model, env, data, rows, *args, **kwargs)
+
+        monkeypatch.setattr(dbt_module, name, spy)
+    run.run()
+    c = run.config
+    sizes = [len(r) for r in drawn]
+    assert sizes[: c.pretrain_updates] == [c.batch_size] * c.pretrain_updates
+    assert min(sizes[c.pretrain_updates :]) < c.batch_size  # synthetic pairs took part of the batch
+    rows = np.concatenate(drawn)
+    assert len(rows) <= len(train) and len(set(rows.tolist())) == len(rows)
+    np.testing.assert_array_equal(rows, stream_rows(len(train), 0, len(rows), c.seed))
+    assert run.state.human_rows_used == len(rows)
+
+
+def test_type2_masks_the_path_only_in_pretraining(world_dir: Path, tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    run = DBTRun(dbt_preset("tiny", variant="type2"), world_dir, tmp_path / "r", progress=False)
+    phases: list[int] = []
+    real = run.cmt.sample_path_mask
+    monkeypatch.setattr(run.cmt, "sample_path_mask",
+                        lambda *a, **k: phases.append(run.config.epoch_of(run.state.update)) or real(*a, **k))
+    run.run()
+    assert phases == [0] * run.config.pretrain_updates
 
 
 def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun) -> None:
@@ -122,6 +214,11 @@ def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun)
         run._out_of_time = lambda start, run=run, stop_at=stop_at: run.state.update >= stop_at
         assert run.run() == {}
         assert run.state.update == stop_at
+        if stop_at == 2:  # a state file from before the human-row cursor: derived from the update
+            state_file = tmp_path / "split" / "last" / "dbt_state.json"
+            saved = json.loads(state_file.read_text())
+            assert saved["state"].pop("human_rows_used") == 2 * run.config.batch_size
+            state_file.write_text(json.dumps(saved))
     resumed = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                           resume=True)
     resumed.run()
@@ -135,17 +232,21 @@ def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun)
     assert len(_rows(tmp_path / "split" / "epochs.csv")) == 3
 
 
-@pytest.mark.parametrize("variant", ["type1", "bt"])
-def test_cli_runs_ablation_variants(world_dir: Path, tmp_path: Path, variant: str) -> None:
+@pytest.mark.parametrize(("variant", "extra"), [("type1", []), ("type2", []), ("bt", []), ("dbt", []),
+                                              ("dbt", ["--frozen-o-a"])])
+def test_cli_runs_every_variant(world_dir: Path, tmp_path: Path, variant: str, extra: list[str]) -> None:
     out = tmp_path / variant
-    assert main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant,
+    assert main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, *extra,
                  "--world", str(world_dir), "--out", str(out), "--no-progress"]) == 0
     results = json.loads((out / "results.json").read_text())
     assert results["variant"] == variant and results["updates"] == 10
-    assert bool(results["speaker"]) == (variant == "bt")
+    assert bool(results["speaker"]) == (variant in ("bt", "dbt"))
+    assert json.loads((out / "run.json").read_text())["dbt_config"]["mutual"] == (extra == [])
     if variant == "bt":
         assert results["speaker_seconds"] > 0
         assert [int(r["aug_labeled"]) for r in _rows(out / "epochs.csv")[1:]] == [12, 12]
+    if variant == "dbt":
+        assert results["speaker_updates"] >= 4  # every pre-training update trains the CMS
 
 
 def test_synthetic_share_spreads_the_pool_over_the_epoch(world_dir: Path, tmp_path: Path) -> None:

@@ -114,6 +114,20 @@ def test_action_features_are_forward_o_a_of_the_action_tokens_alone() -> None:
     assert not o_a[~valid].any()
 
 
+def test_trainable_action_features_carry_gradient_into_the_first_action_layer() -> None:
+    """DBT's mutual training: o_a with trainable=True is forward's o_a (same mode) with a graph
+    into action_in / action_layer1, and nothing past o_a (no environment dropout on it)."""
+    model = CrossMapTransformer(tiny_config(dropout=0.0, env_dropout=0.0)).train()
+    batch, _ = random_batch(seed=4)
+    o_a = model.action_features(batch.action_inputs, batch.step_mask, trainable=True)
+    assert model.training and o_a.requires_grad
+    want = model(batch).o_a.detach()
+    torch.testing.assert_close(o_a[batch.step_mask], want[batch.step_mask], atol=1e-5, rtol=0)
+    o_a.sum().backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.action_layer1.parameters())
+    assert all(p.grad is None for p in model.action_layer2.parameters())
+
+
 def test_step_beyond_max_actions_raises() -> None:
     model = CrossMapTransformer(tiny_config(max_actions=2)).eval()
     batch, _ = random_batch(t=3, lengths=(3, 3, 3))
@@ -141,6 +155,20 @@ def test_masked_path_loss_definition() -> None:
             )
     loss = model.masked_path_loss(batch, targets, 0.5, torch.Generator().manual_seed(0))
     assert loss.ndim == 0 and torch.isfinite(loss)
+
+
+def test_path_mask_is_plain_bernoulli_over_eligible_positions() -> None:
+    """No forced mask: mask_prob 0 masks nothing, and the rate over many draws is mask_prob."""
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, targets = random_batch(seed=5)
+    eligible = torch.zeros_like(batch.step_mask)
+    eligible[:, 1:] = batch.step_mask[:, 1:] & (targets[:, :-1] >= 1)
+    assert eligible.any()
+    assert not model.sample_path_mask(batch, targets, 0.0, torch.Generator().manual_seed(0)).any()
+    g = torch.Generator().manual_seed(1)
+    draws = torch.stack([model.sample_path_mask(batch, targets, 0.2, g) for _ in range(2000)])
+    assert not draws[:, ~eligible].any()
+    assert draws[:, eligible].float().mean().item() == pytest.approx(0.2, abs=0.02)
 
 
 def test_tiny_overfit_with_env_dropout() -> None:

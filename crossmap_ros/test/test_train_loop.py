@@ -6,11 +6,13 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from safetensors.torch import load_file
 from train_worlds import make_grid_world
 
 from crossmap_ros.cli import main
+from crossmap_ros.train.data import epoch_batches, stream_rows
 from crossmap_ros.eval.trajectories import load_submission
 from crossmap_ros.world.world import World
 
@@ -90,3 +92,26 @@ def test_reference_agents(world_dir: Path, tmp_path: Path, agent: str, sr: float
         assert printed["SR"] == sr and printed["SPL"] == pytest.approx(1.0)
     else:
         assert 0.0 <= printed["SR"] < 1.0
+
+
+def _epoch_batches_before_streams(n_items: int, global_batch: int, update: int, seed: int) -> np.ndarray:
+    """epoch_batches as it was before it became a view of `stream_rows` (issue 12)."""
+    start, rows, filled = update * global_batch, np.empty(global_batch, dtype=np.int64), 0
+    while filled < global_batch:
+        epoch, offset = divmod(start + filled, n_items)
+        perm = np.random.default_rng([seed, epoch]).permutation(n_items)
+        take = min(global_batch - filled, n_items - offset)
+        rows[filled : filled + take] = perm[offset : offset + take]
+        filled += take
+    return rows
+
+
+@pytest.mark.parametrize(("n", "batch", "seed"), [(10, 4, 3), (48, 6, 0), (7, 16, 5)])
+def test_nav_batches_are_unchanged_by_the_stream_draw(n: int, batch: int, seed: int) -> None:
+    """The nav trainer's batches stay what they were; each is a window of the one stream."""
+    stream = stream_rows(n, 0, 12 * batch, seed)
+    for update in range(12):
+        rows = epoch_batches(n, batch, update, seed)
+        np.testing.assert_array_equal(rows, _epoch_batches_before_streams(n, batch, update, seed))
+        np.testing.assert_array_equal(rows, stream[update * batch : (update + 1) * batch])
+    np.testing.assert_array_equal(stream_rows(n, 5, 9, seed), stream[5:14])

@@ -1,7 +1,8 @@
 """`crossmap train --phase dbt`: the DBT flags and their dispatch (torch imported only to run).
 
   crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
-                 [--variant dbt|type1|type2|bt] [--lam 20] [--seed N] [--max-minutes M] [--resume]
+                 [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--seed N]
+                 [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --seed, --batch-size, --lr, --finetune-teacher-mix,
 --finetune-teacher-weight, --max-minutes, --resume, --device, --threads, --no-progress) mean
@@ -32,6 +33,9 @@ def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
                             "bt (BT-only: separate speaker, one augmentation)")
     group.add_argument("--lam", type=float, help="SPICE_approx threshold lambda on 0..100 (default 20)")
     group.add_argument("--dbt-epochs", type=int, help="DBT epochs after pre-training")
+    group.add_argument("--frozen-o-a", action="store_true",
+                       help="dbt: read o_a without gradient, so the speaker's loss never reaches "
+                            "the CMT (default: mutual training through o_a)")
 
 
 def run_dbt(args: argparse.Namespace) -> int:
@@ -45,7 +49,8 @@ def run_dbt(args: argparse.Namespace) -> int:
         overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
                      "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
                      "finetune_teacher_mix": args.finetune_teacher_mix,
-                     "finetune_teacher_weight": args.finetune_teacher_weight}
+                     "finetune_teacher_weight": args.finetune_teacher_weight,
+                     "mutual": False if args.frozen_o_a else None}
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

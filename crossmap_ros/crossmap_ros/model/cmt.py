@@ -13,7 +13,7 @@ candidate edges, F view feature size, L = 42 tokens, D = config.hidden.
     model.step(text, views (B,36,F), view_angles (B,36,4), cand_feats (B,C,F),
                cand_angles (B,C,5), cand_mask (B,C), action_input (B,F+5), cache=None)
         -> (logits (B,1+C), o_a (B,D), ActionCache)
-    model.action_features(action_inputs (B,T,F+5), step_mask (B,T)) -> o_a (B,T,D)
+    model.action_features(action_inputs (B,T,F+5), step_mask (B,T), trainable=False) -> o_a (B,T,D)
 
 Logits: index 0 = STOP, 1 + j = candidate j; padded candidates are -inf. `step_mask` must be a
 prefix (steps 0..len-1 valid); the encoders only run on valid steps, and outputs at padded steps
@@ -31,7 +31,8 @@ the language/visual context of step m (the node reached by the masked action). I
 by dot product against STOP and the candidates of step m-1 (cand_feats[:, m-1]), i.e.
 mask_logits[:, m] = scores of h_a(m) over step m-1's 1+C options, target targets[:, m-1].
 Eligible positions m: 1 <= m, step m valid and targets[:, m-1] a candidate (>= 1). Each eligible
-position is masked with probability mask_prob, and at least one per episode that has any.
+position is masked with probability mask_prob (independently; an episode may have none), and the
+output at a masked position is scored only on the masked action (train/losses.pretrain_loss).
 
 Environment dropout (Table 1, 0.4): one feature-channel mask per episode, shared by all views,
 candidates and action tokens of that episode (as in EnvDrop: the same "environment" is seen
@@ -40,7 +41,8 @@ differently); in `step` the mask is drawn in `encode_text` and kept in TextMemor
 Changes since the first commit: class attribute `supports_path_masking` (True here, False on
 the Seq2Seq baseline, which has the same interface otherwise); public `action_features` (o_a of
 an action-token sequence alone, what the speaker reads), which the speaker used to rebuild from
-the decoder's private parts.
+the decoder's private parts; its `trainable` switch (DBT's mutual training); `sample_path_mask`
+no longer forces one mask per episode.
 """
 
 from __future__ import annotations
@@ -254,20 +256,28 @@ class CrossMapTransformer(nn.Module):
         o_a, _ = self.action_layer1(x, mask=causal_mask(x.shape[1], x.device))
         return o_a
 
-    @torch.no_grad()
-    def action_features(self, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
-        """o_a (B, T, D) of action tokens (B, T, F+5), in eval mode, zero at padded steps.
+    def action_features(
+        self, action_inputs: torch.Tensor, step_mask: torch.Tensor, trainable: bool = False
+    ) -> torch.Tensor:
+        """o_a (B, T, D) of action tokens (B, T, F+5), zero at padded steps.
 
         The speaker's input. o_a depends on the action tokens only (the layer is causal
         self-attention over them), so no instruction or panorama is needed: a path's tokens
-        (`describe.path_action_tokens`, or a training rollout's action_inputs) are enough. The
-        model's training mode is restored afterwards."""
-        was_training = self.training
-        self.eval()
-        try:
+        (`describe.path_action_tokens`, or a training rollout's action_inputs) are enough.
+        By default in eval mode and without gradient (describing; the training mode is restored
+        afterwards). `trainable=True` keeps the model's mode and the graph, so a loss on o_a
+        trains the CMT's first action layer (DBT's mutual training); environment dropout, drawn
+        per instruction in `encode_text`, does not apply to it."""
+        if trainable:
             o_a = self._first_action_layer(action_inputs, None)
-        finally:
-            self.train(was_training)
+        else:
+            was_training = self.training
+            self.eval()
+            try:
+                with torch.no_grad():
+                    o_a = self._first_action_layer(action_inputs, None)
+            finally:
+                self.train(was_training)
         return o_a * step_mask.unsqueeze(-1)
 
     def forward(self, batch: NavBatch, mask_actions: torch.Tensor | None = None) -> NavOutput:
@@ -303,15 +313,14 @@ class CrossMapTransformer(nn.Module):
         self, batch: NavBatch, targets: torch.Tensor, mask_prob: float,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """(B, T) bool positions to mask (see module docstring for eligibility)."""
+        """(B, T) bool positions to mask: Bernoulli(mask_prob) over the eligible positions (see
+        module docstring). None is forced (an episode may have none): a forced one per episode
+        masked short episodes far above mask_prob."""
         b, t = targets.shape
         eligible = torch.zeros_like(batch.step_mask, dtype=torch.bool)
         eligible[:, 1:] = batch.step_mask[:, 1:].bool() & (targets[:, :-1] >= 1)
         r = torch.rand(b, t, generator=generator, device=generator.device if generator else None)
-        r = r.to(targets.device).masked_fill(~eligible, 2.0)
-        mask = r < mask_prob
-        forced = F.one_hot(r.argmin(dim=1), t).bool() & eligible.any(dim=1, keepdim=True)
-        return mask | forced
+        return eligible & (r.to(targets.device) < mask_prob)
 
     def masked_path_loss(
         self, batch: NavBatch, targets: torch.Tensor, mask_prob: float = 0.15,
@@ -323,7 +332,7 @@ class CrossMapTransformer(nn.Module):
         assert out.mask_logits is not None
         prev_targets = torch.cat([torch.full_like(targets[:, :1], -100), targets[:, :-1]], dim=1)
         labels = prev_targets.masked_fill(~mask, -100)
-        if not mask.any():  # no episode with >= 2 steps: zero loss that keeps the graph
+        if not mask.any():  # nothing masked: zero loss that keeps the graph
             return out.mask_logits.nan_to_num(0.0, 0.0, 0.0).sum() * 0.0
         return F.cross_entropy(out.mask_logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
 

@@ -36,7 +36,8 @@ class TrainConfig(RunConfig):
     pretrain_updates: int = 1000
     """Updates of teacher forcing + cross-modal path masking before sampled fine-tuning."""
     finetune_teacher_weight: float = 0.0
-    """Weight of the pre-training loss added during fine-tuning (0: sampling only, as the paper)."""
+    """Weight of the teacher-forcing loss (no path masking) added during fine-tuning (0: sampling
+    only, as the paper)."""
     finetune_teacher_mix: float = 0.0
     """Probability that a fine-tuning rollout step executes the teacher's action instead of the
     sampled one (DAgger's mixture; 0: sampling only, as the paper)."""

@@ -70,17 +70,25 @@ class InstructionDataset:
 
 
 def epoch_batches(n_items: int, global_batch: int, update: int, seed: int) -> np.ndarray:
-    """Item rows of the global batch of `update`: epochs are seeded permutations laid end to end.
+    """Item rows of the global batch of `update`: the stream's rows update * global_batch onward.
 
     Stateless, so a resumed run draws exactly the batches the uninterrupted run would have.
     """
-    start = update * global_batch
-    rows = np.empty(global_batch, dtype=np.int64)
+    return stream_rows(n_items, update * global_batch, global_batch, seed)
+
+
+def stream_rows(n_items: int, start: int, count: int, seed: int) -> np.ndarray:
+    """Rows start .. start + count - 1 of one stream: seeded permutations (epochs) laid end to end.
+
+    A caller whose batches change size (DBT's human share) keeps a cursor of rows consumed and
+    draws from it, so no row repeats before every row has been drawn once.
+    """
+    rows = np.empty(count, dtype=np.int64)
     filled = 0
-    while filled < global_batch:
+    while filled < count:
         epoch, offset = divmod(start + filled, n_items)
         perm = np.random.default_rng([seed, epoch]).permutation(n_items)
-        take = min(global_batch - filled, n_items - offset)
+        take = min(count - filled, n_items - offset)
         rows[filled : filled + take] = perm[offset : offset + take]
         filled += take
     return rows

@@ -3,9 +3,11 @@
 The policy runs with its KV cache (`model.step`), only on the episodes still running. With
 `record=True` the observations, action tokens and teacher actions of every visited node are kept
 as a StepRecord, so fine-tuning can replay the visited trajectory teacher-forced in one batched
-forward: for a causal model that gives the same per-step distributions as the rollout, and the
-loss (cross-entropy against the shortest-path teacher at each visited node) needs no gradient
-through the sampling.
+forward. In eval mode a causal model's replay gives the same per-step distributions as the
+rollout; in train mode the replay draws new dropout and environment-dropout masks, so it scores
+the visited nodes under another draw of the same stochastic policy. The loss (cross-entropy
+against the shortest-path teacher at each visited node) needs neither: it asks for no gradient
+through the sampling, only for the nodes visited.
 """
 
 from __future__ import annotations

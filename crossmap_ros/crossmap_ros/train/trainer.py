@@ -204,8 +204,7 @@ class Trainer:
                                      c.mask_weight, self.generator)
             else:
                 loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator,
-                                     c.finetune_teacher_weight, c.mask_prob, c.mask_weight,
-                                     c.finetune_teacher_mix)
+                                     c.finetune_teacher_weight, c.finetune_teacher_mix)
         self.optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
         dist_utils.average_gradients(self.model, info)

@@ -10,6 +10,7 @@ from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
+SPEAKER_ROLLOUTS = ("own", "dagger")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
 
 
@@ -29,7 +30,21 @@ class DBTConfig(RunConfig):
     """DAgger mixture in fine-tuning rollouts, as `TrainConfig.finetune_teacher_mix`: plain sampled
     fine-tuning unlearns STOP on the embedded world (SR 0.39 to 0.23 in 31 updates, docs/RESULTS.md)."""
     finetune_teacher_weight: float = 1.0
-    """Weight of the teacher-forcing (+ path masking, unless type1) loss on the same instructions."""
+    """Weight of the teacher-forcing loss on the same instructions (no path masking: that is a
+    pre-training objective only)."""
+    mutual: bool = True
+    """dbt: the speaker's loss back-propagates into the CMT through o_a (the paper's mutual
+    training on the common latent); one backward of CMT loss + speaker loss, each model clipped
+    by its own norm. False (`--frozen-o-a`): o_a is read in eval mode without gradient, so the
+    speaker never moves the CMT (the behaviour before issue 12)."""
+    speaker_rollouts: str = "own"
+    """dbt fine-tuning, what the CMS learns from. own: an extra sampled rollout of the batch's
+    human rows by the CMT alone (teacher_mix 0, no gradient); dagger: the fine-tuning DAgger
+    rollouts themselves, teacher-executed steps included (the behaviour before issue 12, with
+    speaker_min_ndtw 0). Either way only rows passing `speaker_rows_mask` train the CMS."""
+    speaker_min_ndtw: float = 0.8
+    """A rollout trains the CMS only if it reached the goal (success_radius) with nDTW to the
+    reference path >= this, i.e. along the route its instruction describes (0: goal only)."""
     pretrain_updates: int = 300
     epochs: int = 4
     epoch_updates: int = 150
@@ -60,6 +75,11 @@ class DBTConfig(RunConfig):
             raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
         if not 0.0 <= self.finetune_teacher_mix <= 1.0 or self.finetune_teacher_weight < 0:
             raise ValueError("need 0 <= finetune_teacher_mix <= 1 and finetune_teacher_weight >= 0")
+        if self.speaker_rollouts not in SPEAKER_ROLLOUTS:
+            raise ValueError(f"unknown speaker_rollouts {self.speaker_rollouts!r}; "
+                             f"choose from {SPEAKER_ROLLOUTS}")
+        if not 0.0 <= self.speaker_min_ndtw <= 1.0:
+            raise ValueError("need 0 <= speaker_min_ndtw <= 1")
 
     @property
     def updates(self) -> int:

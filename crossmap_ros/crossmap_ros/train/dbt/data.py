@@ -1,6 +1,8 @@
 """The data decisions of double back-translation, kept small and pure so tests can pin them down.
 
-- `success_mask`: which rollouts reached the goal (the CMS learns only from those).
+- `success_mask`: which rollouts reached the goal.
+- `speaker_rows_mask`: which rollouts the CMS learns from: those that reached the goal along the
+  described route (nDTW to the reference path >= a threshold).
 - `spice_filter`: which generated instructions score SPICE_approx >= lambda (0..100) against the
   path's human instructions (only those train the CMT).
 - `augmentation_allowed`: the CMS labels unlabeled paths only once its mean validation
@@ -15,6 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from crossmap_ros.eval.nav_metrics import DistanceFn, score_episode
 from crossmap_ros.eval.spice_approx import spice_approx
 from crossmap_ros.model.config import MAX_TOKENS
 from crossmap_ros.model.language import InstructionTokenizer
@@ -30,6 +33,31 @@ def success_mask(tables: WorldTables, trajectories: Sequence[dict], goals: Seque
                          for traj, (scan, _) in zip(trajectories, goals)], dtype=np.int64)
     goal_ids = np.asarray([tables.index[g] for g in goals], dtype=np.int64)
     return tables.distances(finals, goal_ids) < radius
+
+
+def speaker_rows_mask(tables: WorldTables, trajectories: Sequence[dict], episodes: Sequence[Episode],
+                      radius: float = 3.0, min_ndtw: float = 0.8) -> np.ndarray:
+    """(B,) bool: the rollout reached its goal (`success_mask`) by the route its instruction
+    describes (nDTW to the reference path >= min_ndtw, as `eval.nav_metrics` scores it).
+
+    A rollout that reaches the goal by another route would pair the instruction with a path it
+    does not describe, so it teaches the speaker a wrong description."""
+    goals = [(ep.scan, ep.path[-1]) for ep in episodes]
+    ok = success_mask(tables, trajectories, goals, radius)
+    if min_ndtw <= 0:
+        return ok
+    for b in np.flatnonzero(ok):
+        path = [step[0] for step in trajectories[b]["trajectory"]]
+        ok[b] = score_episode(_distance_in(tables, episodes[b].scan), path, episodes[b].path).nDTW >= min_ndtw
+    return ok
+
+
+def _distance_in(tables: WorldTables, scan: str) -> DistanceFn:
+    """Shortest-path metres between two viewpoints of `scan`, read from the tables."""
+    def distance(u: str, v: str) -> float:
+        a, b = tables.index[(scan, u)], tables.index[(scan, v)]
+        return float(tables.distance[tables.scan_of[a]][tables.local_of[a], tables.local_of[b]])
+    return distance
 
 
 def spice_filter(candidates: Mapping[str, str], references: Mapping[str, Sequence[str]],

@@ -6,13 +6,19 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
   bt     BT-only: a speaker trained separately on ground truth (raw path features, generation loss
          only, as in Speaker-Follower) labels the augmentation paths once; the CMT trains type2-style
          with part of each fine-tuning batch drawn from those pairs (see `_finetune_step`)
-  dbt    full CMT: mutual pre-training of CMT and CMS on ground truth, then per epoch
-         (1) the CMS learns from the o_a of the CMT's fine-tuning rollouts that reached the goal,
+  dbt    full CMT: mutual pre-training of CMT and CMS on ground truth (the speaker's loss
+         back-propagates into the CMT through o_a, `DBTConfig.mutual`), then per epoch
+         (1) the CMS learns from the o_a of the CMT's own sampled rollouts of the batch's human
+             rows that reached the goal along the described route (`DBTConfig.speaker_rollouts`,
+             `speaker_min_ndtw`), still mutually,
          (2) CMS instructions for ground-truth train paths with SPICE_approx >= lambda train the CMT,
          (3) once the CMS's mean validation SPICE_approx passes lambda, it labels augmentation
              paths (R2R_aug.json) for the next epoch's CMT training.
 Fine-tuning in every variant is DAgger-style (`DBTConfig.finetune_teacher_mix`), since plain
-sampled fine-tuning unlearns STOP here. SPICE here is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
+sampled fine-tuning unlearns STOP here. Human rows come from one stream of seeded permutations
+read by a cursor (`DBTState.human_rows_used`), so no human instruction repeats before all were
+used, whatever share synthetic pairs take. Path masking is a pre-training loss only. SPICE here
+is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
 
 Output folder:
   run.json, train.csv (per update), epochs.csv (per epoch: filter counts, CMS and CMT val scores)
@@ -39,19 +45,20 @@ from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
-from crossmap_ros.train.data import InstructionDataset, epoch_batches
+from crossmap_ros.train.data import InstructionDataset, StepRecord, epoch_batches, stream_rows
 from crossmap_ros.train.dbt.config import DBTConfig
 from crossmap_ros.train.dbt.data import (
-    Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, spice_filter, success_mask,
-    synthetic_dataset,
+    Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, speaker_rows_mask, spice_filter,
+    success_mask, synthetic_dataset,
 )
 from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
+from crossmap_ros.train.rollout import rollout
 from crossmap_ros.train.run_folder import RunFolder
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
-    mode_for, one_item_per_path, path_record, speaker_batch, speaker_config,
+    mode_for, one_item_per_path, path_record, speaker_batch, speaker_config, speaker_loss,
     speaker_update,
 )
 from crossmap_ros.train.training_world import TrainingWorld
@@ -71,6 +78,11 @@ class DBTState:
     """Everything besides weights that a resumed run needs (JSON)."""
 
     update: int = 0
+    human_rows_used: int = 0
+    """Human train rows drawn so far: the cursor into one stream of seeded permutations
+    (`data.stream_rows`), so a smaller human share in fine-tuning moves on to unseen rows. A
+    state file written before this field derives it as update * batch_size (what pre-training
+    drew; the old fine-tuning sampler had no cursor)."""
     speaker_steps: int = 0
     """Speaker optimizer updates so far (alternation of causal/bidirectional masking)."""
     epoch_prepared: int = 0
@@ -81,6 +93,8 @@ class DBTState:
     train_seconds: float = 0.0
     speaker_seconds: float = 0.0
     """Time of BT-only's separate speaker training and labeling (outside the CMT loop)."""
+    speaker_rollout_seconds: float = 0.0
+    """Time of DBT's extra no-grad rollouts for the CMS (inside train_seconds)."""
 
 
 class DBTRun:
@@ -105,10 +119,15 @@ class DBTRun:
         self.cmt = build_model("cmt", self.cmt_config).to(self.device)
         self.cmt_opt = c.adam(self.cmt)
         self.features: PathFeatures | None = None
+        """What the speaker describes from (no gradient)."""
+        self.train_features: PathFeatures | None = None
+        """What the speaker learns from: o_a with gradient into the CMT when `mutual`."""
         self.speaker: CrossMapSpeaker | None = None
         if c.variant in ("dbt", "bt"):
-            self.features = CMTPathFeatures(self.cmt) if c.variant == "dbt" else RawPathFeatures()
-            dim = self.cmt_config.hidden if c.variant == "dbt" else self.tables.feature_dim + 5
+            dbt = c.variant == "dbt"
+            self.features = CMTPathFeatures(self.cmt) if dbt else RawPathFeatures()
+            self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual) if dbt else self.features
+            dim = self.cmt_config.hidden if dbt else self.tables.feature_dim + 5
             self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
             self.speaker_opt = c.adam(self.speaker)
         torch.manual_seed(c.seed * 1000 + 1)
@@ -173,6 +192,18 @@ class DBTRun:
         optimizer.step()
         return float(loss.item())
 
+    def _joint_step(self, cmt_loss: torch.Tensor, speaker_loss: torch.Tensor) -> None:
+        """Mutual training: one backward of both losses (the speaker's reaches the CMT through
+        o_a), each model's gradients clipped by its own norm, both optimizers step."""
+        assert self.speaker is not None
+        pairs = ((self.cmt, self.cmt_opt), (self.speaker, self.speaker_opt))
+        for _, optimizer in pairs:
+            optimizer.zero_grad(set_to_none=True)
+        (cmt_loss + speaker_loss).backward()
+        for model, optimizer in pairs:
+            self.config.clip_gradients(model)
+            optimizer.step()
+
     def _speaker_on(self, batch) -> float:
         assert self.speaker is not None
         bidirectional = self.config.variant == "dbt"
@@ -182,41 +213,65 @@ class DBTRun:
         self.state.speaker_steps += 1
         return loss
 
+    def _with_speaker(self, cmt_loss: torch.Tensor, rec: StepRecord, rows: np.ndarray,
+                      keep: np.ndarray | None = None) -> dict[str, str]:
+        """The CMT's update and the CMS's on the paths `rec` (its rows `keep`, default all) paired
+        with the instructions of `rows`: one joint step when `mutual`, else the CMT first, then
+        the speaker on the updated CMT's o_a (frozen, no gradient into the CMT)."""
+        assert self.speaker is not None and self.train_features is not None
+        c, train = self.config, self.data["train"]
+
+        def batch():
+            b = speaker_batch(self.train_features, rec, train, rows, self.device)
+            return b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
+
+        if not c.mutual:
+            cmt = self._step(self.cmt_opt, self.cmt, cmt_loss)
+            return {"cmt_loss": f"{cmt:.4f}", "speaker_loss": f"{self._speaker_on(batch()):.4f}"}
+        spk = speaker_loss(self.speaker, batch(), mode_for(self.state.speaker_steps, True), self.generator)
+        self.state.speaker_steps += 1
+        self._joint_step(cmt_loss, spk)
+        return {"cmt_loss": f"{float(cmt_loss.item()):.4f}", "speaker_loss": f"{float(spk.item()):.4f}"}
+
+    def _human_rows(self, count: int) -> np.ndarray:
+        """The next `count` rows of the human stream (advances the cursor)."""
+        rows = stream_rows(len(self.data["train"]), self.state.human_rows_used, count, self.config.seed)
+        self.state.human_rows_used += count
+        return rows
+
     def _pretrain_step(self) -> dict[str, Any]:
         """Teacher forcing (+ path masking unless type1); DBT also trains the CMS on the GT paths."""
         c, train = self.config, self.data["train"]
-        rows = epoch_batches(len(train), c.batch_size, self.state.update, c.seed)
+        rows = self._human_rows(c.batch_size)
         self.cmt.train()
         loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
                              self._mask_weight, self.generator)
-        row = {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
-        if c.variant == "dbt":
-            batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
-                                  train, rows, self.device)
-            row.update(speaker_loss=f"{self._speaker_on(batch):.4f}", speaker_rows=len(rows))
-        return row
+        if c.variant != "dbt":
+            return {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
+        rec = path_record(self.tables, train, rows, c.max_steps)
+        return {"phase": "pretrain", **self._with_speaker(loss, rec, rows), "speaker_rows": len(rows)}
 
     @property
     def _mask_weight(self) -> float:
         return 0.0 if self.config.variant == "type1" else 1.0
 
     def _finetune_step(self) -> dict[str, Any]:
-        """DAgger rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from successes.
+        """DAgger rollouts on GT (+ synthetic pairs); DBT (1): the CMS learns from own successes.
 
         Rollouts sample the policy and follow the teacher at rate `finetune_teacher_mix`; the loss
         is the teacher's cross-entropy at every visited node plus `finetune_teacher_weight` times
-        the pre-training loss, on GT and synthetic pairs alike. Each synthetic pair is drawn about
-        once per epoch (the epoch's pool spread over its updates), at most half the batch, so the
-        CMT sees as many episodes per update as without DBT.
+        teacher forcing (unmasked), on GT and synthetic pairs alike. Each synthetic pair is drawn
+        about once per epoch (the epoch's pool spread over its updates), at most half the batch,
+        so the CMT sees as many episodes per update as without DBT; the human rows are the next
+        ones of the stream.
         """
         c, s, train = self.config, self.state, self.data["train"]
         syn = self.synthetic
         n_syn = 0 if syn is None else min(c.batch_size // 2, math.ceil(len(syn) / c.epoch_updates))
         n_gt = c.batch_size - n_syn
-        rows = epoch_batches(len(train), n_gt, s.update, c.seed)
+        rows = self._human_rows(n_gt)
         self.cmt.train()
-        recipe = {"teacher_weight": c.finetune_teacher_weight, "mask_prob": c.mask_prob,
-                  "mask_weight": self._mask_weight, "teacher_mix": c.finetune_teacher_mix}
+        recipe = {"teacher_weight": c.finetune_teacher_weight, "teacher_mix": c.finetune_teacher_mix}
         loss, trajectories, rec = finetune_rollout_loss(self.cmt, self.env, train, rows, self.device,
                                                         self.generator, **recipe)
         loss = loss * (n_gt / c.batch_size)
@@ -224,16 +279,33 @@ class DBTRun:
             syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
             loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device, self.generator,
                                         **recipe) * (n_syn / c.batch_size)
-        row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
-                               "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]
-        ok = success_mask(self.tables, trajectories, goals, c.success_radius)
-        row["rollout_success"] = int(ok.sum())
-        if c.variant == "dbt" and ok.any():
-            batch = speaker_batch(self.features, rec, train, rows, self.device)
-            keep = torch.from_numpy(np.flatnonzero(ok)).to(self.device)
-            row.update(speaker_loss=f"{self._speaker_on(batch.take(keep)):.4f}", speaker_rows=int(ok.sum()))
-        return row
+        row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
+                               "rollout_success": int(success_mask(self.tables, trajectories, goals,
+                                                                   c.success_radius).sum())}
+        if c.variant == "dbt":
+            trajectories, rec = self._speaker_rollouts(rows, trajectories, rec)
+            ok = speaker_rows_mask(self.tables, trajectories, [train.items[r].episode for r in rows],
+                                   c.success_radius, c.speaker_min_ndtw)
+            row["speaker_rows"] = int(ok.sum())
+            if ok.any():
+                return {**row, **self._with_speaker(loss, rec, rows, np.flatnonzero(ok))}
+        return {**row, "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
+
+    def _speaker_rollouts(self, rows: np.ndarray, trajectories: list[dict],
+                          rec: StepRecord) -> tuple[list[dict], StepRecord]:
+        """The rollouts of `rows` the CMS may learn from (`DBTConfig.speaker_rollouts`): the CMT's
+        own, sampled without teacher and without gradient (the fine-tuning rollouts themselves
+        when they had no teacher), or the DAgger rollouts `trajectories`/`rec` (dagger)."""
+        c = self.config
+        if c.speaker_rollouts == "dagger" or c.finetune_teacher_mix == 0:
+            return trajectories, rec
+        tic = time.perf_counter()
+        own, own_rec = rollout(self.cmt, self.env, self.data["train"], rows, self.device, sample=True,
+                               generator=self.generator, record=True)
+        self.state.speaker_rollout_seconds += time.perf_counter() - tic
+        assert own_rec is not None
+        return own, own_rec
 
     # ----- speaker-generated data ------------------------------------------------------------
     def _label(self, episodes: list, prefix: str) -> list[Synthetic]:
@@ -344,6 +416,7 @@ class DBTRun:
         results = {
             "variant": c.variant, "seed": c.seed, "updates": s.update,
             "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
+            "speaker_rollout_seconds": round(s.speaker_rollout_seconds, 1),
             "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
             "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
         }
@@ -368,7 +441,9 @@ class DBTRun:
             self.speaker.load_state_dict(load_model(last / "speaker", self.device).state_dict())
             load_optimizer_state(last / "speaker", self.speaker_opt, self.device)
         saved = json.loads((last / "dbt_state.json").read_text())
-        self.state = DBTState(**saved["state"])
+        fields = saved["state"]
+        fields.setdefault("human_rows_used", fields["update"] * self.config.batch_size)
+        self.state = DBTState(**fields)
         set_rng_state(saved["rng"], self.generator)
         self.folder.truncate_logs(self.state.update)
         if self.state.epoch_prepared:

@@ -2,10 +2,12 @@
 
 The CMS reads o_a(t), the first action-decoder layer of the CMT. In the CMT that layer is a causal
 self-attention over the action tokens only (view toward each traversed edge ++ edge angles), so
-o_a of a path is computed here from the recorded action tokens alone, with the CMT in eval mode
-and without gradient: the speaker learns on the navigator's current representation and never
-moves the navigator. The separately trained speaker of the BT-only ablation (Speaker-Follower
-style) reads those raw action tokens instead (`RawPathFeatures`), so it needs no CMT at all.
+o_a of a path is computed here from the recorded action tokens alone. By default with the CMT in
+eval mode and without gradient (describing, and the frozen DBT variant: the speaker never moves
+the navigator); `CMTPathFeatures(trainable=True)` keeps the graph, so DBT's mutual training
+back-propagates the speaker's loss into the CMT through o_a. The separately trained speaker of
+the BT-only ablation (Speaker-Follower style) reads those raw action tokens instead
+(`RawPathFeatures`), so it needs no CMT at all.
 """
 
 from __future__ import annotations
@@ -39,12 +41,14 @@ class PathFeatures(Protocol):
 
 @dataclass
 class CMTPathFeatures:
-    """o_a(t) of the CMT for given action tokens (eval mode, no gradient; see module docstring)."""
+    """o_a(t) of the CMT for given action tokens (eval mode and no gradient unless `trainable`:
+    then in the CMT's own mode, with gradient into the CMT; see module docstring)."""
 
     cmt: CrossMapTransformer
+    trainable: bool = False
 
     def __call__(self, action_inputs: torch.Tensor, step_mask: torch.Tensor) -> torch.Tensor:
-        return self.cmt.action_features(action_inputs, step_mask)
+        return self.cmt.action_features(action_inputs, step_mask, trainable=self.trainable)
 
 
 class RawPathFeatures:
@@ -98,15 +102,20 @@ def mode_for(update: int, bidirectional: bool) -> str:
     return "bidirectional" if bidirectional and update % 2 == 1 else "causal"
 
 
+def speaker_loss(speaker: CrossMapSpeaker, batch: SpeakerBatch, mode: str, generator: torch.Generator,
+                 precision: str = "fp32") -> torch.Tensor:
+    """The speaker's loss under `mode` in train mode (autocast in `precision`, the loss fp32)."""
+    speaker.train()
+    with autocast(precision, batch.features.device):
+        return speaker.loss(batch.features, batch.path_mask, batch.input_ids, batch.attention_mask,
+                            mode, generator=generator).float()
+
+
 def speaker_update(speaker: CrossMapSpeaker, optimizer: torch.optim.Optimizer, batch: SpeakerBatch,
                    mode: str, generator: torch.Generator, grad_clip: float = 5.0,
                    precision: str = "fp32") -> float:
-    """One optimizer step of the speaker loss under `mode` (autocast in `precision`, loss and
-    weights fp32); returns the loss."""
-    speaker.train()
-    with autocast(precision, batch.features.device):
-        loss = speaker.loss(batch.features, batch.path_mask, batch.input_ids, batch.attention_mask,
-                            mode, generator=generator).float()
+    """One optimizer step of `speaker_loss` (weights fp32); returns the loss."""
+    loss = speaker_loss(speaker, batch, mode, generator, precision)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     if grad_clip > 0:
