@@ -38,7 +38,10 @@ OLD_SPEAKER = {"features": "cmt_o_a", "size": "small", "batch_size": 32, "lr": 0
 def test_run_json_of_today_still_loads() -> None:
     assert TrainConfig.from_dict(OLD_TRAIN) == preset("paper")
     assert TrainConfig.from_dict(OLD_TRAIN).betas == (0.99, 0.9)
-    assert DBTConfig.from_dict(OLD_DBT) == dbt_preset("tiny")  # weight_decay absent: the default 0
+    # weight_decay absent: the default 0; the recipe fields of issue 12 absent: the recipe it started with
+    assert DBTConfig.from_dict(OLD_DBT) == dbt_preset("tiny", mutual=False, speaker_rollouts="dagger",
+                                                      speaker_min_ndtw=0.0)
+    assert dbt_preset("tiny").mutual and dbt_preset("tiny").speaker_rollouts == "own"  # new runs: the fixes
     assert SpeakerRunConfig.from_dict(OLD_SPEAKER) == SpeakerRunConfig()
 
 
@@ -101,7 +104,7 @@ def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch
                                                       "cmt": None, "cmt_sha256": None}))
     for phase, out in (("dbt", dbt_out), ("speaker", speaker_out)):
         assert main(["train", "--phase", phase, "--world", str(tmp_path), "--out", str(out), "--resume"]) == 0
-    assert seen == {"DBTConfig": dbt_preset("tiny"), "SpeakerRunConfig": SpeakerRunConfig()}
+    assert seen == {"DBTConfig": dbt_preset("tiny", **DBTConfig.BEFORE_FIELD), "SpeakerRunConfig": SpeakerRunConfig()}
 
 
 def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

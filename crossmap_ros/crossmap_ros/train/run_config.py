@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import typing
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 if TYPE_CHECKING:
     import torch
@@ -33,6 +33,10 @@ class RunConfig:
     weight_decay: float = 0.0
     grad_clip: float = 5.0
     """Maximum gradient norm per update (0: no clipping)."""
+
+    BEFORE_FIELD: ClassVar[dict[str, Any]] = {}
+    """For fields whose default changed a phase's recipe: the value a run.json written before the
+    field existed stands for, so `--resume` keeps the recipe that run started with."""
 
     def adam(self, model: nn.Module) -> torch.optim.Adam:
         """Adam over the model's trainable parameters, with this block's settings."""
@@ -56,7 +60,8 @@ class RunConfig:
     def from_dict(cls: type[Config], data: dict[str, Any]) -> Config:
         """The config of a run.json entry: unknown keys refused by name, JSON lists back to tuples.
 
-        Keys a run.json written before a field existed lacks take the field's default.
+        Keys a run.json written before a field existed lacks take `BEFORE_FIELD`'s value, else
+        the field's default.
         """
         names = [f.name for f in dataclasses.fields(cls)]
         unknown = sorted(set(data) - set(names))
@@ -64,5 +69,6 @@ class RunConfig:
             raise ValueError(f"{cls.__name__}: unknown key(s) {', '.join(map(repr, unknown))} "
                              f"(known: {', '.join(names)})")
         hints = typing.get_type_hints(cls)
+        data = {**cls.BEFORE_FIELD, **data}
         restored = {k: tuple(v) if typing.get_origin(hints[k]) is tuple else v for k, v in data.items()}
         return cls(**restored)

@@ -10,8 +10,8 @@ from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
-SPEAKER_ROLLOUTS = ("own", "dagger")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
+SPEAKER_ROLLOUTS = ("own", "dagger")
 
 
 @dataclass
@@ -20,6 +20,9 @@ class DBTConfig(RunConfig):
 
     The CMT and the CMS each get an Adam of the shared block (lr, betas, grad_clip: RunConfig).
     """
+
+    BEFORE_FIELD = {"mutual": False, "speaker_rollouts": "dagger", "speaker_min_ndtw": 0.0}
+    """A run started before issue 12's fixes resumes frozen, on DAgger rollouts, goal-only."""
 
     variant: str = "dbt"
     model_size: str = "small"
