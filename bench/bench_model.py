@@ -33,13 +33,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from crossmap_ros.model.cmt import CrossMapTransformer, NavBatch
 from crossmap_ros.model.config import CMTConfig
 from crossmap_ros.model.inference import CandidateEdge, NavigationPolicy
 from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.reference import reference_encoder
+from crossmap_ros.train.losses import path_masking_loss
 
 REPO = Path(__file__).resolve().parents[1]
 NUM_CANDIDATES = 6
@@ -108,11 +108,7 @@ class TrainingCase:
     def _update(self, precision: str) -> None:
         model, batch, targets = self.model, self.batch, self.targets
         with autocast(precision, "cpu"):
-            mask = model.sample_path_mask(batch, targets, 0.15)
-            out = model(batch, mask_actions=mask)
-            previous = torch.cat([torch.full_like(targets[:, :1], -100), targets[:, :-1]], dim=1)
-            loss = F.cross_entropy(out.logits.flatten(0, 1).float(), targets.flatten())
-            loss = loss + F.cross_entropy(out.mask_logits[mask].float(), previous[mask])
+            loss = path_masking_loss(model, batch, targets, mask_prob=0.15, mask_weight=1.0)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()

@@ -26,9 +26,9 @@ from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.reference import reference_encoder
 from crossmap_ros.train.config import build_model, model_config, preset
-from crossmap_ros.train.data import IGNORE, InstructionDataset, teacher_forced
+from crossmap_ros.train.data import InstructionDataset, teacher_forced
 from crossmap_ros.train.env import NavEnv, WorldTables
-from crossmap_ros.train.losses import action_loss
+from crossmap_ros.train.losses import action_loss, path_masking_loss
 from crossmap_ros.train.rollout import rollout
 from crossmap_ros.world.world import World
 
@@ -55,12 +55,7 @@ def pretrain_update(model, optimizer, env, data, rows, precision, watch: Stopwat
         batch = rec.to_batch(*data.text(rows, device), device)
         targets = torch.from_numpy(rec.targets)
     with watch.phase("forward"), autocast(precision, device):
-        mask = model.sample_path_mask(batch, targets, 0.15, generator)
-        out = model(batch, mask_actions=mask)
-        valid = batch.step_mask & (targets != IGNORE)
-        loss = torch.nn.functional.cross_entropy(out.logits[valid].float(), targets[valid])
-        previous = torch.cat([torch.full_like(targets[:, :1], IGNORE), targets[:, :-1]], dim=1)
-        loss = loss + torch.nn.functional.cross_entropy(out.mask_logits[mask].float(), previous[mask])
+        loss = path_masking_loss(model, batch, targets, 0.15, 1.0, generator)
     step(model, optimizer, loss, watch)
 
 

@@ -14,6 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from crossmap_ros.model.cmt import NavBatch
 from crossmap_ros.model.interface import NavigationModel
 from crossmap_ros.train.data import IGNORE, InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import NavEnv
@@ -47,7 +48,13 @@ def pretrain_loss(model: NavigationModel, env: NavEnv, data: InstructionDataset,
     if not (model.supports_path_masking and mask_weight > 0):
         return action_loss(model, rec, data, rows, device)
     batch = rec.to_batch(*data.text(rows, device), device)
-    targets = torch.from_numpy(rec.targets).to(device)
+    return path_masking_loss(model, batch, torch.from_numpy(rec.targets).to(device), mask_prob, mask_weight,
+                             generator)
+
+
+def path_masking_loss(model: NavigationModel, batch: NavBatch, targets: torch.Tensor, mask_prob: float,
+                      mask_weight: float, generator: torch.Generator | None = None) -> torch.Tensor:
+    """`pretrain_loss` on an assembled batch (the benchmarks time exactly this)."""
     mask = model.sample_path_mask(batch, targets, mask_prob, generator)
     out = model(batch, mask_actions=mask)
     loss = _masked_ce(out.logits, targets, batch.step_mask & (targets != IGNORE) & ~mask)
