@@ -70,3 +70,29 @@ def test_max_tokens_limits_and_resume(tmp_path: Path, capsys: pytest.CaptureFixt
     (out / "run.json").write_text(json.dumps({"train_config": config.to_dict(), "model": "cmt", "ablation": "none"}))
     assert main(["train", "--world", str(tmp_path), "--out", str(out), "--resume", "--max-tokens", "64"]) == 2
     assert "was started with 42" in capsys.readouterr().err
+
+
+def test_model_set_reaches_the_model_config(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    """`--model-set FIELD=VALUE` (issue 13's ablations: dropout, env_dropout) sets model config fields,
+    refuses unknown ones by name, and cannot change a resumed run."""
+    from crossmap_ros.train import trainer
+
+    seen = {}
+    monkeypatch.setattr(trainer, "train", lambda config, options: seen.update(config=config) or {"splits": {}})
+    world = make_grid_world(tmp_path / "w")
+    assert main(["train", "--world", str(world), "--out", str(tmp_path / "run"), "--config", "tiny",
+                 "--model-set", "dropout=0.3", "--model-set", "env_dropout=0.2"]) == 0
+    config = seen["config"]
+    assert config.model_overrides == {"dropout": 0.3, "env_dropout": 0.2}
+    assert (model_config("cmt", config, 8).dropout, model_config("cmt", config, 8).env_dropout) == (0.3, 0.2)
+    assert main(["train", "--world", str(world), "--out", str(tmp_path / "r2"), "--config", "tiny",
+                 "--model-set", "dropuot=0.3"]) == 2
+    assert "cmt configs have no field 'dropuot'" in capsys.readouterr().err
+    out = tmp_path / "resumed"
+    out.mkdir()
+    (out / "run.json").write_text(json.dumps({"train_config": {**preset("tiny").to_dict(),
+                                                               "model_overrides": {"dropout": 0.3}},
+                                              "model": "cmt", "ablation": "none"}))
+    assert main(["train", "--world", str(world), "--out", str(out), "--resume", "--model-set", "dropout=0.5"]) == 2
+    assert "was started with 0.3" in capsys.readouterr().err

@@ -22,10 +22,12 @@ import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from crossmap_ros.commands.train_dbt import add_dbt_arguments
 from crossmap_ros.commands.train_speaker import add_speaker_arguments
 from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.model.registry import MODEL_KINDS as REGISTRY
 from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
 from crossmap_ros.train.run_folder import saved_run
@@ -53,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-tokens", type=int,
                         help="instruction length in subword tokens incl. CLS and SEP (paper: 42; 16%% of R2R "
                              "instructions are longer; up to 512 with MiniLM's positions); navigation phase")
+    parser.add_argument("--model-set", action="append", default=[], metavar="FIELD=VALUE", type=_model_setting,
+                        help="set a field of the model config (e.g. dropout=0.3, env_dropout=0.2; VALUE is read "
+                             "as JSON, else as text); repeatable; navigation phase")
     parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
     parser.add_argument("--checkpoint-every", type=int)
     parser.add_argument("--seed", type=int)
@@ -68,6 +73,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
     add_dbt_arguments(parser)
     add_speaker_arguments(parser)
+
+
+def _model_setting(text: str) -> tuple[str, Any]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    try:
+        return name, json.loads(value)
+    except json.JSONDecodeError:
+        return name, value
 
 
 def _probability(text: str) -> float:
@@ -113,6 +128,15 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
             raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with "
                              f"{config.max_tokens}")
         config.model_overrides["max_tokens"] = args.max_tokens
+    for name, value in args.model_set:
+        known = {f.name for f in dataclasses.fields(REGISTRY[model].config_class)}
+        if name not in known:
+            raise ValueError(f"--model-set {name}=...: {model} configs have no field {name!r} (known: "
+                             f"{', '.join(sorted(known))})")
+        if run is not None and config.model_overrides.get(name, value) != value:
+            raise ValueError(f"--model-set {name}={value!r}: the run in {args.out} was started with "
+                             f"{config.model_overrides[name]!r}")
+        config.model_overrides[name] = value
     if config.pretrain_updates > config.updates:
         config = dataclasses.replace(config, pretrain_updates=config.updates)
     return config.validate(), model, ablation
