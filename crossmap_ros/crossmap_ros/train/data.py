@@ -18,6 +18,7 @@ from crossmap_ros.model.cmt import NavBatch
 from crossmap_ros.model.language import InstructionTokenizer, blank_instructions
 from crossmap_ros.train.config import ABLATIONS
 from crossmap_ros.train.env import STOP, EpisodeStart, Observation, WorldTables
+from crossmap_ros.world.geometry import EDGE_ANGLE_DIM, NUM_VIEWS, VIEW_ANGLE_DIM
 from crossmap_ros.world.r2r import Episode, InstructionItem, expand_instructions
 
 IGNORE = -100
@@ -112,12 +113,12 @@ class StepRecord:
     def empty(cls, batch: int, steps: int, tables: WorldTables) -> StepRecord:
         f, c = tables.feature_dim, tables.max_candidates
         return cls(
-            views=np.zeros((batch, steps, 36, f), np.float32),
-            view_angles=np.zeros((batch, steps, 36, 4), np.float32),
+            views=np.zeros((batch, steps, NUM_VIEWS, f), np.float32),
+            view_angles=np.zeros((batch, steps, NUM_VIEWS, VIEW_ANGLE_DIM), np.float32),
             cand_feats=np.zeros((batch, steps, c, f), np.float32),
-            cand_angles=np.zeros((batch, steps, c, 5), np.float32),
+            cand_angles=np.zeros((batch, steps, c, EDGE_ANGLE_DIM), np.float32),
             cand_mask=np.zeros((batch, steps, c), bool),
-            action_inputs=np.zeros((batch, steps, f + 5), np.float32),
+            action_inputs=np.zeros((batch, steps, f + EDGE_ANGLE_DIM), np.float32),
             step_mask=np.zeros((batch, steps), bool),
             targets=np.full((batch, steps), IGNORE, np.int64),
         )
