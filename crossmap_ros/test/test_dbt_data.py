@@ -1,4 +1,5 @@
-"""DBT's data decisions: the success mask, the SPICE(-approx) filter and the augmentation gate."""
+"""DBT's data decisions: the success mask, the SPICE(-approx) filter, the augmentation gate and the
+low-resource subset of the human data."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import pytest
 from train_worlds import make_grid_world
 
 from crossmap_ros.train.dbt.data import (
-    augmentation_allowed, choose, paths_dataset, speaker_rows_mask, spice_filter, success_mask,
+    UNLABELED_PREFIX, augmentation_allowed, choose, human_subset, paths_dataset, speaker_rows_mask,
+    spice_filter, success_mask,
 )
 from crossmap_ros.train.env import WorldTables
 from crossmap_ros.world.r2r import Episode
@@ -81,3 +83,36 @@ def test_choose_and_unlabeled_paths(tmp_path: Path) -> None:
     world = World.load(make_grid_world(tmp_path / "w"))
     data = paths_dataset(world.split("train")[:3])
     assert len(data) == 3 and not data.attention_mask.any()
+
+
+def _paths(n: int) -> list[Episode]:
+    """Paths with 1 to 4 instructions each (R2R has 3; uneven counts test the prefix sizing)."""
+    return [Episode(i, "s", ["a", "b"], 0.0, 1.0, [f"go {i} {k}" for k in range(1 + i % 4)]) for i in range(n)]
+
+
+def test_human_subset_is_a_nested_prefix_sized_to_the_fraction() -> None:
+    episodes = _paths(200)
+    total = sum(len(ep.instructions) for ep in episodes)
+    subsets = {f: human_subset(episodes, f) for f in (0.1, 0.25, 0.5, 1.0)}
+    for f, sub in subsets.items():
+        kept = sum(len(ep.instructions) for ep in sub.kept)
+        assert abs(kept - f * total) <= 2  # within half the largest path's 4 instructions
+        assert sub.summary()["kept_instructions"] == kept and sub.summary()["train_instructions"] == total
+        unlabeled = {ep.path_id.removeprefix(UNLABELED_PREFIX) for ep in sub.unlabeled}
+        assert unlabeled.isdisjoint(sub.kept_ids) and unlabeled | sub.kept_ids == {str(i) for i in range(200)}
+        assert all(ep.instructions == [] for ep in sub.unlabeled)
+        assert len(sub.kept) + len(sub.unlabeled) == 200
+    assert subsets[0.1].kept_ids < subsets[0.25].kept_ids < subsets[0.5].kept_ids < subsets[1.0].kept_ids
+    assert len(subsets[1.0].kept) == 200 and subsets[1.0].unlabeled == []
+    # whole paths: every kept path keeps all its instructions
+    originals = {str(ep.path_id): ep.instructions for ep in episodes}
+    assert all(ep.instructions == originals[str(ep.path_id)] for ep in subsets[0.1].kept)
+
+
+def test_human_subset_ignores_file_order_and_refuses_empty_fractions() -> None:
+    episodes = _paths(50)
+    assert human_subset(episodes, 0.25).kept_ids == human_subset(episodes[::-1], 0.25).kept_ids
+    assert human_subset(episodes, 0.25).kept_ids != human_subset(episodes, 0.25, seed=5).kept_ids
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match="fraction"):
+            human_subset(episodes, bad)

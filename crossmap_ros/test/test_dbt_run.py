@@ -1,5 +1,5 @@
 """DBT end to end on a tiny world: the lambda gates, what the CMS learns from, mutual training, the
-human-row stream, exact resume, and every variant through the CLI."""
+human-row stream, exact resume, every variant through the CLI, and the low-resource subset."""
 
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ from crossmap_ros.train import losses as losses_module
 from crossmap_ros.train.data import stream_rows
 from crossmap_ros.train.dbt import run as dbt_module
 from crossmap_ros.train.dbt.run import DBTRun
-from crossmap_ros.train.dbt.config import dbt_preset
+from crossmap_ros.train.dbt.config import DBTConfig, dbt_preset
+from crossmap_ros.train.dbt.data import UNLABELED_PREFIX
 from crossmap_ros.world.r2r import load_r2r, save_r2r
 
 torch.set_num_threads(1)
@@ -277,3 +278,88 @@ def test_teacher_mix_one_makes_every_finetuning_rollout_reach_the_goal(world_dir
 def test_teacher_mix_out_of_range_is_rejected() -> None:
     with pytest.raises(ValueError, match="finetune_teacher_mix"):
         dbt_preset("tiny", finetune_teacher_mix=1.5)
+
+
+def _kept_paths(run: DBTRun) -> set[str]:
+    return {str(item.episode.path_id) for item in run.data["train"].items}
+
+
+def test_low_resource_subset_is_fixed_nested_and_sized(world_dir: Path, tmp_path: Path) -> None:
+    """Every seed and variant of a fraction trains on the same human instructions; the 25 % paths
+    lie inside the 50 % paths; the rest join R2R_aug; 1.0 keeps today's data untouched."""
+    full = DBTRun(dbt_preset("tiny"), world_dir, tmp_path / "full", progress=False)
+    world_aug = load_r2r(world_dir / "r2r" / "R2R_aug.json")
+    assert full.subset is None and len(full.data["train"]) == 48  # 24 paths x 2 instructions
+    assert [str(ep.path_id) for ep in full.aug_episodes] == [str(ep.path_id) for ep in world_aug]
+    assert full.human_data == {"fraction": 1.0, "kept_paths": 24, "kept_instructions": 48,
+                               "train_paths": 24, "train_instructions": 48, "unlabeled_paths": 0}
+    runs = [DBTRun(dbt_preset("tiny", variant=v, seed=seed, human_fraction=0.25), world_dir, tmp_path / f"{v}{seed}",
+                   progress=False) for v, seed in (("dbt", 0), ("dbt", 1), ("type1", 0), ("bt", 2))]
+    kept = _kept_paths(runs[0])
+    assert all(_kept_paths(r) == kept for r in runs)
+    assert all([i.instr_id for i in r.data["train"].items] == [i.instr_id for i in runs[0].data["train"].items]
+               for r in runs)
+    assert len(runs[0].data["train"]) == 12 and len(kept) == 6  # 25 % of 48 instructions, whole paths
+    assert runs[0].human_data["kept_instructions"] == 12 and runs[0].human_data["unlabeled_paths"] == 18
+    half = DBTRun(dbt_preset("tiny", human_fraction=0.5), world_dir, tmp_path / "half", progress=False)
+    assert kept < _kept_paths(half) < _kept_paths(full)
+    unlabeled = {str(ep.path_id) for ep in runs[0].aug_episodes[len(world_aug):]}
+    assert unlabeled == {f"{UNLABELED_PREFIX}{p}" for p in _kept_paths(full) - kept}
+    assert all(ep.instructions == [] for ep in runs[0].aug_episodes)
+
+
+def test_unlabeled_paths_reach_the_speaker_and_never_the_cmts_human_rows(world_dir: Path, tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    run = DBTRun(dbt_preset("tiny", lam=0.0, human_fraction=0.25, aug_paths_per_epoch=64), world_dir,
+                 tmp_path / "r", progress=False)
+    train, kept = run.data["train"], _kept_paths(run)
+    human: set[str] = set()
+    for name in ("pretrain_loss", "finetune_rollout_loss"):
+        def spy(model, env, data, rows, *args, real=getattr(dbt_module, name), **kwargs):
+            assert data is train  # synthetic pairs go through finetune_loss
+            human.update(str(data.items[r].episode.path_id) for r in rows)
+            return real(model, env, data, rows, *args, **kwargs)
+
+        monkeypatch.setattr(dbt_module, name, spy)
+    labeled: set[str] = set()
+    real_label = run._label
+    monkeypatch.setattr(run, "_label", lambda episodes, prefix: labeled.update(str(e.path_id) for e in episodes)
+                        or real_label(episodes, prefix))
+    described: list[str] = []
+    real_describe = dbt_module.describe_items
+
+    def describe_spy(speaker, features, tokenizer, tables, data, rows, *args, **kwargs):
+        described.extend(str(data.items[r].episode.path_id) for r in rows)
+        return real_describe(speaker, features, tokenizer, tables, data, rows, *args, **kwargs)
+
+    monkeypatch.setattr(dbt_module, "describe_items", describe_spy)
+    run.run()
+    assert human and human <= kept
+    assert {f"{UNLABELED_PREFIX}{p}" for p in _kept_paths(DBTRun(dbt_preset("tiny"), world_dir, tmp_path / "f",
+                                                                  progress=False)) - kept} <= labeled
+    gt_described = [p for p in described if not p.startswith(("a", UNLABELED_PREFIX))]
+    assert gt_described and set(gt_described) <= kept  # DBT (2) describes only paths with references
+    assert all(p["path_id"].removeprefix("gt") in kept for p in run.state.gt_pool)
+    summary = json.loads((tmp_path / "r" / "results.json").read_text())["human_data"]
+    assert summary == json.loads((tmp_path / "r" / "run.json").read_text())["human_data"]
+    assert (summary["fraction"], summary["kept_paths"], summary["kept_instructions"]) == (0.25, 6, 12)
+
+
+def test_cli_human_fraction_is_recorded_and_validated(world_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "bt"
+    assert main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", "bt", "--human-fraction", "0.25",
+                 "--world", str(world_dir), "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "run.json").read_text())["dbt_config"]["human_fraction"] == 0.25
+    assert json.loads((out / "results.json").read_text())["human_data"]["kept_instructions"] == 12
+    for bad in ("0", "1.5"):
+        with pytest.raises(SystemExit):
+            main(["train", "--phase", "dbt", "--human-fraction", bad, "--world", str(world_dir),
+                  "--out", str(tmp_path / "x")])
+    with pytest.raises(ValueError, match="human_fraction"):
+        dbt_preset("tiny", human_fraction=0.0)
+
+
+def test_run_json_without_human_fraction_resumes_with_all_human_data() -> None:
+    saved = dbt_preset("ablation").to_dict()
+    del saved["human_fraction"]
+    assert DBTConfig.from_dict(saved).human_fraction == 1.0

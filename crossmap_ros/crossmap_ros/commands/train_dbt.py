@@ -1,7 +1,7 @@
 """`crossmap train --phase dbt`: the DBT flags and their dispatch (torch imported only to run).
 
   crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
-                 [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--seed N]
+                 [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--human-fraction F] [--seed N]
                  [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --seed, --batch-size, --lr, --finetune-teacher-mix,
@@ -36,6 +36,18 @@ def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--frozen-o-a", action="store_true",
                        help="dbt: read o_a without gradient, so the speaker's loss never reaches "
                             "the CMT (default: mutual training through o_a)")
+    group.add_argument("--human-fraction", type=_fraction, metavar="F",
+                       help="low-resource regime: keep this share (0 < F <= 1) of the human train "
+                            "instructions, as a fixed subset of whole paths (the same for every variant "
+                            "and seed); the other train paths become unlabeled paths for the speaker "
+                            "(default 1: all)")
+
+
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"need 0 < F <= 1, got {text}")
+    return value
 
 
 def run_dbt(args: argparse.Namespace) -> int:
@@ -50,7 +62,7 @@ def run_dbt(args: argparse.Namespace) -> int:
                      "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
                      "finetune_teacher_mix": args.finetune_teacher_mix,
                      "finetune_teacher_weight": args.finetune_teacher_weight,
-                     "mutual": False if args.frozen_o_a else None}
+                     "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction}
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

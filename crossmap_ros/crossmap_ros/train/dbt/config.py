@@ -58,6 +58,10 @@ class DBTConfig(RunConfig):
     """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
     aug_paths_per_epoch: int = 256
     """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
+    human_fraction: float = 1.0
+    """Low-resource regime: the share of the human train instructions kept, as whole paths of one
+    fixed permutation (`data.human_subset`, the same for every variant and seed); the other train
+    paths join R2R_aug as unlabeled paths for the speaker. 1.0: all, as before the field existed."""
     bt_speaker_updates: int = 0
     """Updates of BT-only's separate speaker (0: one per CMT update, the most the CMS gets in DBT)."""
     max_steps: int = MAX_STEPS
@@ -83,6 +87,8 @@ class DBTConfig(RunConfig):
                              f"choose from {SPEAKER_ROLLOUTS}")
         if not 0.0 <= self.speaker_min_ndtw <= 1.0:
             raise ValueError("need 0 <= speaker_min_ndtw <= 1")
+        if not 0.0 < self.human_fraction <= 1.0:
+            raise ValueError(f"need 0 < human_fraction <= 1, got {self.human_fraction}")
 
     @property
     def updates(self) -> int:

@@ -8,12 +8,14 @@
 - `augmentation_allowed`: the CMS labels unlabeled paths only once its mean validation
   SPICE_approx passes lambda.
 - `Synthetic`: generated (path, instruction) pairs as JSON-able rows and as an InstructionDataset.
+- `human_subset`: the low-resource regime's fixed, nested subset of the human train paths; the
+  other train paths become unlabeled paths for the speaker.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -24,6 +26,13 @@ from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
 from crossmap_ros.world.r2r import Episode, InstructionItem
+
+SUBSET_SEED = 1212
+"""Seed of the one permutation of train paths that every low-resource subset is a prefix of. Not
+the run's seed: every variant and seed of a fraction trains on the same human instructions, and a
+smaller fraction's paths lie inside a larger one's."""
+UNLABELED_PREFIX = "train"
+"""Path-id prefix of the train paths a subset leaves unlabeled (apart from R2R_aug's ids)."""
 
 
 def success_mask(tables: WorldTables, trajectories: Sequence[dict], goals: Sequence[tuple[str, str]],
@@ -117,3 +126,54 @@ def choose(n: int, k: int, seed: Sequence[int]) -> np.ndarray:
     if k >= n:
         return np.arange(n)
     return np.sort(np.random.default_rng(list(seed)).choice(n, k, replace=False))
+
+
+@dataclass(frozen=True)
+class HumanSubset:
+    """The human train data a low-resource run keeps (`DBTConfig.human_fraction`)."""
+
+    fraction: float
+    kept: list[Episode]
+    """Kept paths with all their instructions, in the split's order."""
+    unlabeled: list[Episode]
+    """The other train paths, without instructions, ids prefixed `UNLABELED_PREFIX`."""
+    train_instructions: int
+
+    @property
+    def kept_ids(self) -> set[str]:
+        return {str(ep.path_id) for ep in self.kept}
+
+    def summary(self) -> dict[str, float | int]:
+        """What run.json and results.json record."""
+        return {"fraction": self.fraction, "subset_seed": SUBSET_SEED, "kept_paths": len(self.kept),
+                "kept_instructions": sum(len(ep.instructions) for ep in self.kept),
+                "train_paths": len(self.kept) + len(self.unlabeled),
+                "train_instructions": self.train_instructions, "unlabeled_paths": len(self.unlabeled)}
+
+
+def human_subset(episodes: Sequence[Episode], fraction: float, seed: int = SUBSET_SEED) -> HumanSubset:
+    """The shortest prefix of one seeded permutation of the train paths (sorted by id first, so the
+    file's order does not matter) whose instruction count is closest to `fraction` of all.
+
+    Whole paths are kept, so a kept path keeps every instruction. Prefixes of one permutation are
+    nested, and the closest prefix grows with the fraction (ties go to the shorter one)."""
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"need 0 < fraction <= 1, got {fraction}")
+    by_id = sorted(range(len(episodes)), key=lambda i: str(episodes[i].path_id))
+    order = [by_id[i] for i in np.random.default_rng(seed).permutation(len(by_id))]
+    counts = np.cumsum([len(episodes[i].instructions) for i in order])
+    total = int(counts[-1])
+    keep = set(order[: int(np.argmin(np.abs(counts - fraction * total))) + 1])
+    return HumanSubset(
+        fraction,
+        kept=[ep for i, ep in enumerate(episodes) if i in keep],
+        unlabeled=[replace(ep, path_id=f"{UNLABELED_PREFIX}{ep.path_id}", instructions=[])
+                   for i, ep in enumerate(episodes) if i not in keep],
+        train_instructions=total)
+
+
+def labeled_rows(data: InstructionDataset, path_ids: set[str]) -> InstructionDataset:
+    """The items of `data` whose path is in `path_ids` (token ids kept, order kept)."""
+    rows = np.asarray([r for r, item in enumerate(data.items) if str(item.episode.path_id) in path_ids],
+                      dtype=np.int64)
+    return InstructionDataset([data.items[r] for r in rows], data.input_ids[rows], data.attention_mask[rows])

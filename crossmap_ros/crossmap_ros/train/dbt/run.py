@@ -17,7 +17,9 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
 Fine-tuning in every variant is DAgger-style (`DBTConfig.finetune_teacher_mix`), since plain
 sampled fine-tuning unlearns STOP here. Human rows come from one stream of seeded permutations
 read by a cursor (`DBTState.human_rows_used`), so no human instruction repeats before all were
-used, whatever share synthetic pairs take. Path masking is a pre-training loss only. SPICE here
+used, whatever share synthetic pairs take. With `DBTConfig.human_fraction` < 1 the human rows are a
+fixed subset of the train paths (`data.human_subset`) and the other train paths are unlabeled
+paths beside R2R_aug. Path masking is a pre-training loss only. SPICE here
 is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..100.
 
 Output folder:
@@ -48,8 +50,8 @@ from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset, StepRecord, epoch_batches, stream_rows
 from crossmap_ros.train.dbt.config import DBTConfig
 from crossmap_ros.train.dbt.data import (
-    Synthetic, augmentation_allowed, choose, label_pairs, paths_dataset, speaker_rows_mask, spice_filter,
-    success_mask, synthetic_dataset,
+    HumanSubset, Synthetic, augmentation_allowed, choose, human_subset, label_pairs, labeled_rows, paths_dataset,
+    speaker_rows_mask, spice_filter, success_mask, synthetic_dataset,
 )
 from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
@@ -111,6 +113,14 @@ class DBTRun:
         self.world_dir, self.world, self.tables = setup.directory, setup.world, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
         self.aug_episodes = self.world.splits.get("aug", [])
+        self.subset: HumanSubset | None = None
+        """Low-resource runs (human_fraction < 1): the human paths kept; `data["train"]` holds only
+        their instructions (the CMT's human rows, the GT paths DBT (2) describes, BT-only's speaker
+        data) and the other train paths join `aug_episodes`, which the speaker labels."""
+        if config.human_fraction < 1.0:
+            self.subset = human_subset(self.world.split("train"), config.human_fraction)
+            self.data = {**self.data, "train": labeled_rows(self.data["train"], self.subset.kept_ids)}
+            self.aug_episodes = [*self.aug_episodes, *self.subset.unlabeled]
         self.env = NavEnv(self.tables, config.max_steps)
         c = config
         self.cmt_config = model_config("cmt", TrainConfig(model_size=c.model_size, max_steps=c.max_steps),
@@ -143,11 +153,20 @@ class DBTRun:
         else:
             self.folder.clear()
             self.folder.write_run({"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
-                                   "world": str(self.world_dir.resolve())})
+                                   "world": str(self.world_dir.resolve()), "human_data": self.human_data})
         logs = self.folder.open_logs()
         self.train_log, self.epoch_log = logs["train.csv"], logs["epochs.csv"]
         finished = self._loop()
         return self._finish() if finished else {}
+
+    @property
+    def human_data(self) -> dict[str, Any]:
+        """The human train data this run trains on, for run.json and results.json."""
+        if self.subset is not None:
+            return self.subset.summary()
+        train = self.world.split("train")
+        return {"fraction": 1.0, "kept_paths": len(train), "kept_instructions": len(self.data["train"]),
+                "train_paths": len(train), "train_instructions": len(self.data["train"]), "unlabeled_paths": 0}
 
     def _loop(self) -> bool:
         """Train until done or out of time; True when all updates ran."""
@@ -418,6 +437,7 @@ class DBTRun:
             "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
             "speaker_rollout_seconds": round(s.speaker_rollout_seconds, 1),
             "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
+            "human_data": self.human_data,
             "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
         }
         self.folder.write_results(results)
