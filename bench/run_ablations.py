@@ -1,15 +1,20 @@
-"""The DBT ablations of the paper's Tables 2-3 (type1, type2, BT-only, full DBT) x seeds, resumably.
+"""The DBT ablations of the paper's Tables 2-3 (type1, type2, BT-only, full DBT) x seeds x human-data
+fractions (issue 12's low-resource study) x lambda (dbt only), resumably.
 
-  .venv/bin/python bench/run_ablations.py run [--seeds 0 1 2] [--deadline 15:50]   # background: nohup
-  .venv/bin/python bench/run_ablations.py aggregate [--speaker-runs DIR ...]        # -> docs/RESULTS_DBT.md
+  .venv/bin/python bench/run_ablations.py run [--seeds 0 1 2] [--fractions 0.1 0.25 1.0] [--lams 0 20 40]
+                                              [--deadline 15:50]     # background: nohup
+  .venv/bin/python bench/run_ablations.py aggregate [--speaker-runs DIR ...]   # -> docs/RESULTS_DBT.md + PNG
 
-`run` launches one `crossmap train --phase dbt --resume` per (variant, seed) into
-artifacts/ablations/<variant>_s<seed>/ (log in run.log there), never while two training
-processes (anyone's `crossmap train`) are running on the machine, and skips finished runs, so
-running it again continues where it stopped. With --deadline (UTC HH:MM) a run gets only the
-minutes left (it checkpoints and stops; rerun later to finish it). `aggregate` turns every
-results.json into mean and std tables; a hand-written discussion below the DISCUSSION marker of
-the existing document is kept.
+`run` launches one `crossmap train --phase dbt --resume` per run into
+artifacts/ablations/<variant>_f<fraction>[_lam<lambda>]_s<seed>/ (the lambda suffix only where it is
+not the preset's; log in run.log there, the command and the git commit of each launch in
+command.txt), never while two training processes (anyone's `crossmap train`) are running on the
+machine, and skips finished runs, so running it again continues where it stopped. With --deadline
+(UTC HH:MM) a run gets only the minutes left (it checkpoints and stops; rerun later to finish it).
+`aggregate` turns every results.json (the older <variant>_s<seed>/ folders too: fraction 1, the
+preset's lambda) into mean and std tables per fraction, a lambda table and a plot of val_unseen SR
+against the fraction; a hand-written discussion below the DISCUSSION marker of the existing
+document is kept.
 """
 
 from __future__ import annotations
@@ -19,12 +24,17 @@ import csv
 import datetime as dt
 import json
 import os
+import re
+import shlex
 import shutil
 import statistics
 import subprocess
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from crossmap_ros.train.dbt.config import DBT_PRESETS
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANTS = ("type1", "type2", "bt", "dbt")
@@ -37,6 +47,50 @@ TEXT_METRICS = (("BLEU-4", "BLEU-4", 100), ("CIDEr", "CIDEr", 1), ("ROUGE-L", "R
 MARKER = "<!-- DISCUSSION: text below this line is kept by `run_ablations.py aggregate` -->"
 MAX_TRAINING = 2
 JEMALLOC = "/usr/lib/x86_64-linux-gnu/libjemalloc.so.2"
+FIXES_COMMIT = "46020fa"
+"""Issue 12's DBT and path-masking fixes: runs of older code do not measure today's recipe."""
+PRE_FIX_NOTE = (
+    "> **{which} predate the fixes of issue 12** (commit {commit}). They were measured with a\n"
+    "> human-row sampler that repeated pre-training rows in fine-tuning when synthetic pairs took part\n"
+    "> of the batch (BT-only and DBT saw fewer new human instructions than type1/type2), with o_a\n"
+    "> frozen (the speaker's loss never reached the CMT), with the CMS learning from 50 %-teacher\n"
+    "> rollouts paired with instructions of other routes, and with path masking that gave masked\n"
+    "> positions two targets, forced one mask per episode and stayed on in fine-tuning. Only type1's\n"
+    "> recipe (no masking, no synthetic pairs) is unchanged; type2, BT-only and full DBT rows are not\n"
+    "> results of the current code. Rerun `bench/run_ablations.py` to replace them.")
+STUDY = ("--config", "ablation", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "1.0",
+         "--lams", "0", "20", "40")
+"""Issue 12's study: the four variants at three human fractions (item 2), dbt at three lambdas (item 4)."""
+COMMIT_LINE = "# commit "
+"""command.txt lines that record the code of a launch (not part of the command)."""
+
+
+@dataclass(frozen=True, order=True)
+class RunKey:
+    """One run of the sweep; `name` is its folder."""
+
+    fraction: float
+    variant: str
+    lam: float
+    seed: int
+
+    def name(self, default_lam: float) -> str:
+        lam = "" if self.lam == default_lam else f"_lam{self.lam:g}"
+        return f"{self.variant}_f{self.fraction:g}{lam}_s{self.seed}"
+
+
+def sweep(args: argparse.Namespace) -> list[RunKey]:
+    """Seeds outer, then fractions, variants, lambdas: a partial sweep still compares every
+    variant on some seeds. Lambdas other than the preset's run for dbt only, at --lam-fractions."""
+    default = DBT_PRESETS[args.config].lam
+    lam_fractions = args.fractions if args.lam_fractions is None else args.lam_fractions
+    keys = []
+    for seed in args.seeds:
+        for fraction in args.fractions:
+            keys += [RunKey(fraction, v, default, seed) for v in args.variants]
+            if "dbt" in args.variants and fraction in lam_fractions:
+                keys += [RunKey(fraction, "dbt", lam, seed) for lam in args.lams if lam != default]
+    return keys
 
 
 def training_processes() -> int:
@@ -55,12 +109,48 @@ def _minutes_left(deadline: str | None) -> float | None:
     return (end - now).total_seconds() / 60.0
 
 
-def launch(variant: str, seed: int, args: argparse.Namespace, minutes: float | None) -> subprocess.Popen:
-    out = args.out / f"{variant}_s{seed}"
+def code_version() -> str:
+    """The commit the launched code is at, `+dirty` when tracked files differ from it."""
+    def git(*cmd: str) -> str:
+        return subprocess.run(["git", "-C", str(REPO), *cmd], capture_output=True, text=True).stdout.strip()
+
+    dirty = git("status", "--porcelain", "--untracked-files=no", "--", "crossmap_ros", "bench")
+    return (git("rev-parse", "HEAD") or "unknown") + ("+dirty" if dirty else "")
+
+
+def _shown(token: str) -> str:
+    """Paths inside the repository as the study's how-to writes them (relative to it)."""
+    return token[len(str(REPO)) + 1:] if token.startswith(f"{REPO}/") else token
+
+
+def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None) -> list[str]:
+    """The `crossmap train` command of one run (without the per-launch --max-minutes), into its
+    sweep folder unless `out` says otherwise."""
+    crossmap = shutil.which("crossmap") or str(Path(os.path.abspath(sys.executable)).with_name("crossmap"))
+    cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", key.variant,
+           "--seed", str(key.seed), "--world", str(args.world),
+           "--out", str(out or args.out / key.name(DBT_PRESETS[args.config].lam)), "--resume", "--no-progress"]
+    if key.fraction != 1.0:
+        cmd += ["--human-fraction", f"{key.fraction:g}"]
+    if key.lam != DBT_PRESETS[args.config].lam:
+        cmd += ["--lam", f"{key.lam:g}"]
+    return cmd
+
+
+def record_launch(out: Path, cmd: list[str]) -> None:
+    """command.txt: the command (once) and, per launch, the code it ran (`# commit <sha>`)."""
+    path = out / "command.txt"
+    if not path.is_file():
+        path.write_text(shlex.join(_shown(t) for t in cmd) + "\n")
+    with path.open("a") as f:
+        f.write(f"{COMMIT_LINE}{code_version()} {dt.datetime.now(dt.timezone.utc):%Y-%m-%dT%H:%MZ}\n")
+
+
+def launch(key: RunKey, args: argparse.Namespace, minutes: float | None) -> subprocess.Popen:
+    cmd = train_command(key, args)
+    out = Path(cmd[cmd.index("--out") + 1])
     out.mkdir(parents=True, exist_ok=True)
-    crossmap = shutil.which("crossmap") or str(Path(sys.executable).with_name("crossmap"))
-    cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", variant,
-           "--seed", str(seed), "--world", str(args.world), "--out", str(out), "--resume", "--no-progress"]
+    record_launch(out, cmd)
     if minutes is not None:
         cmd += ["--max-minutes", f"{minutes:.1f}"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
@@ -73,22 +163,21 @@ def launch(variant: str, seed: int, args: argparse.Namespace, minutes: float | N
 
 
 def run_all(args: argparse.Namespace) -> int:
-    """Seeds outer, variants inner: a partial sweep still compares every variant on some seeds."""
-    todo = [(v, s) for s in args.seeds for v in args.variants
-            if not (args.out / f"{v}_s{s}" / "results.json").is_file()]
-    running: dict[tuple[str, int], subprocess.Popen] = {}
+    default = DBT_PRESETS[args.config].lam
+    todo = [k for k in sweep(args) if not (args.out / k.name(default) / "results.json").is_file()]
+    running: dict[RunKey, subprocess.Popen] = {}
     while todo or running:
         for key, proc in list(running.items()):
             if proc.poll() is not None:
-                print(f"{time.strftime('%H:%M:%S')} {key[0]} seed {key[1]} exited {proc.returncode}", flush=True)
+                print(f"{time.strftime('%H:%M:%S')} {key.name(default)} exited {proc.returncode}", flush=True)
                 del running[key]
         left = _minutes_left(args.deadline)
         if left is not None and left < args.min_minutes:
             todo = []  # too late to start anything that could finish
         while todo and len(running) < args.parallel and training_processes() < MAX_TRAINING:
             key = todo.pop(0)
-            running[key] = launch(*key, args, None if left is None else left - 3.0)
-            print(f"{time.strftime('%H:%M:%S')} started {key[0]} seed {key[1]}", flush=True)
+            running[key] = launch(key, args, None if left is None else left - 3.0)
+            print(f"{time.strftime('%H:%M:%S')} started {key.name(default)}", flush=True)
             time.sleep(2)
         time.sleep(10)
     aggregate(args)
@@ -96,6 +185,29 @@ def run_all(args: argparse.Namespace) -> int:
 
 
 # ----- aggregation ------------------------------------------------------------------------------
+@dataclass
+class Run:
+    """One finished run folder as the tables read it."""
+
+    key: RunKey
+    folder: Path
+    result: dict
+    config: dict
+    """run.json's dbt_config"""
+    epochs: list[dict]
+    command: str
+    """What trained it: command.txt, else the command this script launches for its key."""
+    commits: list[str] = field(default_factory=list)
+    """The code of each launch (command.txt); empty when none was recorded."""
+
+    @property
+    def minutes(self) -> float:
+        return (self.result["train_seconds"] + self.result.get("speaker_seconds", 0.0)) / 60
+
+    def sr(self, split: str = "val_unseen") -> float:
+        return self.result["navigation"][split]["SR"]
+
+
 def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     if not values:
         return "-"
@@ -104,45 +216,86 @@ def _stat(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def _load(out: Path) -> dict[str, list[dict]]:
-    runs: dict[str, list[dict]] = {v: [] for v in VARIANTS}
+def _commits_of(run_dir: Path) -> list[str]:
+    path = run_dir / "command.txt"
+    lines = path.read_text().splitlines() if path.is_file() else []
+    return [line[len(COMMIT_LINE):].split()[0] for line in lines if line.startswith(COMMIT_LINE)]
+
+
+def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
+    """Every finished run under --out, one per key, and the folders a newer-named run of the same
+    key supersedes (the <variant>_s<seed>/ folders of before the fraction sweep)."""
+    out = args.out
+    found: dict[RunKey, Run] = {}
+    superseded = []
     for path in sorted(out.glob("*_s*/results.json")):
         result = json.loads(path.read_text())
+        config = json.loads((path.parent / "run.json").read_text())["dbt_config"]
+        key = RunKey(float(config.get("human_fraction", 1.0)), result["variant"], float(config["lam"]),
+                     int(result["seed"]))
+        command = (_command_of(path.parent) if (path.parent / "command.txt").is_file()
+                   else shlex.join(_shown(t) for t in train_command(key, args, path.parent)))
         with (path.parent / "epochs.csv").open() as f:
-            result["epochs"] = list(csv.DictReader(f))
-        runs[result["variant"]].append(result)
-    return runs
+            run = Run(key, path.parent, result, config, list(csv.DictReader(f)), command, _commits_of(path.parent))
+        old = found.get(key)
+        if old is not None:
+            newer, older = (run, old) if "_f" in run.folder.name and "_f" not in old.folder.name else (old, run)
+            superseded.append(older.folder)
+            run = newer
+        found[key] = run
+    return sorted(found.values(), key=lambda r: r.key), superseded
 
 
-def _nav_table(runs: dict[str, list[dict]]) -> list[str]:
-    head = "| variant | seeds | " + " | ".join(f"{s} {m}" for s in SPLITS for m in NAV_METRICS) + " |"
-    lines = [head, "|" + "---|" * (2 + len(SPLITS) * len(NAV_METRICS))]
+def _select(runs: list[Run], **fields: object) -> list[Run]:
+    return [r for r in runs if all(getattr(r.key, k) == v for k, v in fields.items())]
+
+
+def _seed_pattern(runs: list[Run]) -> str:
+    """The command that reproduces a table row: its runs' commands with the seed as $S (one loop
+    over the row's seeds; several loops when the runs' commands differ otherwise)."""
+    seeds: dict[str, list[str]] = {}
+    for r in runs:
+        text = re.sub(rf"--seed {r.key.seed}\b", "--seed $S", r.command)
+        seeds.setdefault(re.sub(rf"_s{r.key.seed}\b", "_s$S", text), []).append(str(r.key.seed))
+    return " / ".join(f"`for S in {' '.join(ss)}; do {c}; done`" for c, ss in sorted(seeds.items())) or "-"
+
+
+def _nav_table(runs: list[Run], lam: float) -> list[str]:
+    head = ("| variant | seeds | " + " | ".join(f"{s} {m}" for s in SPLITS for m in NAV_METRICS)
+            + " | minutes | command |")
+    lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(NAV_METRICS))]
     for v in VARIANTS:
-        cells = []
-        for split in SPLITS:
-            for m in NAV_METRICS:
-                vals = [r["navigation"][split][m] for r in runs[v]]
-                cells.append(_stat(vals, 1.0, 2 if m == "NE" else 3))
-        lines.append(f"| {NAMES[v]} | {len(runs[v])} | " + " | ".join(cells) + " |")
+        rows = _select(runs, variant=v, lam=lam)
+        if not rows:
+            continue
+        cells = [_stat([r.result["navigation"][split][m] for r in rows], 1.0, 2 if m == "NE" else 3)
+                 for split in SPLITS for m in NAV_METRICS]
+        lines.append(f"| {NAMES[v]} | {len(rows)} | " + " | ".join(cells)
+                     + f" | {_stat([r.minutes for r in rows], 1.0, 1)} | {_seed_pattern(rows)} |")
     return lines
 
 
-def _text_table(runs: dict[str, list[dict]]) -> list[str]:
+def _text_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| speaker | seeds | speaker updates | "
-            + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " |")
-    lines = [head, "|" + "---|" * (3 + len(SPLITS) * len(TEXT_METRICS))]
+            + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
+    lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(TEXT_METRICS))]
     for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), ("bt", "separate speaker (raw path, GT only)")):
-        cells = [_stat([r["speaker"][s][key] for r in runs[v]], scale, 2)
+        rows = _select(runs, variant=v, lam=lam)
+        if not rows:
+            continue
+        cells = [_stat([r.result["speaker"][s][key] for r in rows], scale, 2)
                  for s in SPLITS for key, _, scale in TEXT_METRICS]
-        updates = _stat([r.get("speaker_updates", 0) for r in runs[v]], 1.0, 0)
-        lines.append(f"| {name} | {len(runs[v])} | {updates} | " + " | ".join(cells) + " |")
+        updates = _stat([r.result.get("speaker_updates", 0) for r in rows], 1.0, 0)
+        lines.append(f"| {name} | {len(rows)} | {updates} | " + " | ".join(cells) + f" | {_seed_pattern(rows)} |")
     return lines
 
 
 def _command_of(run_dir: Path) -> str:
-    """The commands that trained a run (its command.txt, written by scripts/train_in_background.sh)."""
+    """The commands that trained a run (its command.txt, written at launch by this script or by
+    scripts/train_in_background.sh; the `# commit` lines are provenance, not commands)."""
     path = run_dir / "command.txt"
-    lines = [line for line in path.read_text().split("\n") if line.strip()] if path.is_file() else []
+    lines = [line for line in path.read_text().split("\n")
+             if line.strip() and not line.startswith(COMMIT_LINE)] if path.is_file() else []
     return "\n".join(lines) or f"# {run_dir}: no command.txt"
 
 
@@ -159,26 +312,48 @@ def _speaker_alone_table(run_dirs: list[Path]) -> list[str]:
     return lines
 
 
-def _epoch_table(runs: dict[str, list[dict]]) -> list[str]:
-    lines = ["| seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
+def _epoch_table(runs: list[Run]) -> list[str]:
+    lines = ["| fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in runs["dbt"]:
-        for e in r["epochs"]:
-            lines.append(f"| {r['seed']} | {e['epoch']} | {e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
+             "|" + "---|" * 12]
+    for r in _select(runs, variant="dbt"):
+        for e in r.epochs:
+            lines.append(f"| {r.key.fraction:g} | {r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
+                         f"{e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
                          f"{e['aug_labeled'] or '-'} | {e['cms_val_seen_SPICE']} | {e['cms_val_unseen_SPICE']} | "
                          f"{'yes' if e['aug_enabled_next'] == '1' else 'no'} | {e['cmt_val_seen_SR']} | "
                          f"{e['cmt_val_unseen_SR']} |")
     return lines
 
 
-def _ordering(runs: dict[str, list[dict]]) -> list[str]:
+def _lambda_table(runs: list[Run]) -> list[str]:
+    """Item 4 of issue 12: how many CMS instructions pass SPICE >= lambda, and the SR it gives."""
+    lines = ["| fraction | lambda | seeds | GT instructions generated per run | passed per run | pass rate | "
+             "aug paths labeled per run | val_seen SR | val_unseen SR | command |", "|" + "---|" * 10]
+    groups = sorted({(r.key.fraction, r.key.lam) for r in _select(runs, variant="dbt")})
+    for fraction, lam in groups:
+        rows = _select(runs, variant="dbt", fraction=fraction, lam=lam)
+
+        def total(r: Run, column: str) -> int:
+            return sum(int(e[column] or 0) for e in r.epochs)
+
+        generated = [total(r, "gt_generated") for r in rows]
+        passed = [total(r, "gt_passed") for r in rows]
+        rate = f"{sum(passed) / sum(generated):.2f}" if sum(generated) else "-"
+        lines.append(f"| {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | {_stat(passed, 1.0, 0)} | "
+                     f"{rate} | {_stat([total(r, 'aug_labeled') for r in rows], 1.0, 0)} | "
+                     f"{_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | {_stat([r.sr() for r in rows], 1.0, 3)} | "
+                     f"{_seed_pattern(rows)} |")
+    return lines
+
+
+def _ordering(runs: list[Run], lam: float) -> list[str]:
     """Measured mean val_unseen SR differences for the paper's orderings (facts, no verdict text)."""
     def sr(v: str) -> list[float]:
-        return [r["navigation"]["val_unseen"]["SR"] for r in runs[v]]
+        return [r.sr() for r in _select(runs, variant=v, lam=lam)]
 
     lines = []
-    for a, b in (("dbt", "type2"), ("type2", "type1"), ("dbt", "bt")):
+    for a, b in (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt")):
         if sr(a) and sr(b):
             diff = statistics.fmean(sr(a)) - statistics.fmean(sr(b))
             holds = "holds" if diff > 0 else "does not hold"
@@ -187,63 +362,160 @@ def _ordering(runs: dict[str, list[dict]]) -> list[str]:
     return lines
 
 
+def plot_sr_vs_fraction(runs: list[Run], lam: float, path: Path) -> None:
+    """val_unseen SR (mean, sample-std error bars over seeds) against the human fraction."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for v in VARIANTS:
+        fractions = sorted({r.key.fraction for r in _select(runs, variant=v, lam=lam)})
+        if not fractions:
+            continue
+        values = [[r.sr() for r in _select(runs, variant=v, lam=lam, fraction=f)] for f in fractions]
+        ax.errorbar(fractions, [statistics.fmean(x) for x in values],
+                    yerr=[statistics.stdev(x) if len(x) > 1 else 0.0 for x in values],
+                    marker="o", capsize=3, label=NAMES[v])
+    ax.set_xscale("log")
+    ticks = sorted({r.key.fraction for r in runs})
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.set_xlabel("fraction of the human train instructions")
+    ax.set_ylabel("val_unseen SR")
+    ax.set_title(f"SR against human data (mean ± std over seeds, lambda {lam:g})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _includes_fixes(commit: str) -> bool:
+    sha = commit.removesuffix("+dirty")
+    return subprocess.run(["git", "-C", str(REPO), "merge-base", "--is-ancestor", FIXES_COMMIT, sha],
+                          capture_output=True).returncode == 0
+
+
+def provenance(runs: list[Run], superseded: list[Path]) -> list[str]:
+    """Which code each run trained with (command.txt's `# commit` lines), a note when the runs
+    come from different commits, and issue 12's warning when some predate its fixes."""
+    by_commit: dict[str, list[Run]] = {}
+    for r in runs:
+        for commit in dict.fromkeys(r.commits or ["unrecorded"]):
+            by_commit.setdefault(commit, []).append(r)
+    parts = [f"`{c[:12]}{'+dirty' if c.endswith('+dirty') else ''}` ({len(rs)} run{'s' if len(rs) > 1 else ''})"
+             if c != "unrecorded"
+             else f"no commit recorded ({len(rs)} run{'s' if len(rs) > 1 else ''}: "
+             + ", ".join(r.folder.name for r in rs) + ")"
+             for c, rs in sorted(by_commit.items(), key=lambda kv: -len(kv[1]))]
+    lines = ["Code of the runs (the git commit at each launch, from the run folder's command.txt): "
+             + "; ".join(parts) + "."]
+    if len(by_commit) > 1:
+        lines += ["", "**The runs come from different commits** (a resumed run lists each launch's): "
+                  "rows can mix recipes; check `git log --oneline A..B -- crossmap_ros/crossmap_ros/train` "
+                  "before comparing them."]
+    if any(c.endswith("+dirty") for c in by_commit):
+        lines += ["", "`+dirty`: launched with uncommitted changes to tracked files."]
+    fix_time = subprocess.run(["git", "-C", str(REPO), "show", "-s", "--format=%ct", FIXES_COMMIT],
+                              capture_output=True, text=True).stdout.strip()
+    old = [r for r in runs if (any(not _includes_fixes(c) for c in r.commits) if r.commits else
+                               not fix_time or (r.folder / "results.json").stat().st_mtime < int(fix_time))]
+    if old:
+        which = "These tables" if len(old) == len(runs) else "Rows with the runs " + ", ".join(
+            r.folder.name for r in old)
+        lines += ["", PRE_FIX_NOTE.format(which=which, commit=FIXES_COMMIT)]
+    if superseded:
+        lines += ["", "Superseded by a newer run of the same variant, fraction, lambda and seed (not in the "
+                  "tables): " + ", ".join(f"`{p.name}`" for p in superseded) + "."]
+    return lines
+
+
+def _listed(values: list[float]) -> str:
+    return " ".join(f"{v:g}" for v in values)
+
+
+def how_to(runs: list[Run]) -> list[str]:
+    """The one command of issue 12's whole study and its CPU time, estimated from the runs measured."""
+    study = parse_args(["run", *STUDY])
+    plan = sweep(study)
+    per_variant = {v: statistics.fmean(r.minutes for r in rs) for v in VARIANTS if (rs := _select(runs, variant=v))}
+    known = [per_variant[k.variant] for k in plan if k.variant in per_variant]
+    lines = ["## How to run the study", "",
+             "```",
+             f"nohup .venv/bin/python bench/run_ablations.py run {' '.join(STUDY)} --deadline HH:MM > ablations.log &",
+             ".venv/bin/python bench/run_ablations.py aggregate   # after the last run; rerun `run` to continue",
+             "```", ""]
+    if known:
+        total = sum(known)
+        lines.append(
+            f"{len(plan)} runs (4 variants x {len(study.fractions)} fractions x {len(study.seeds)} seeds, plus dbt at "
+            f"lambda {_listed([x for x in study.lams if x != DBT_PRESETS[study.config].lam])} at every fraction). "
+            "CPU time estimated from the training minutes per run in the tables (results.json's train_seconds + "
+            "speaker_seconds, mean per variant, one core per run; every fraction has the same update budget, so "
+            f"a run costs about the same at any fraction): about {total / 60:.1f} CPU-hours of training"
+            + (f" for the {len(known)} runs of measured variants" if len(known) < len(plan) else "")
+            + f", {total / 60 / max(1, study.parallel):.1f} h wall at --parallel {study.parallel}, plus evaluation "
+            "(per epoch and final, not in train_seconds). `--lam-fractions 0.1` trims the lambda runs to the "
+            "low-resource regime.")
+    return lines
+
+
 def aggregate(args: argparse.Namespace) -> int:
-    runs = _load(args.out)
-    any_run = next((r for rs in runs.values() for r in rs), None)
-    config = json.loads((args.out / f"{any_run['variant']}_s{any_run['seed']}" / "run.json").read_text()) if any_run else {}
+    runs, superseded = load_runs(args)
+    default = DBT_PRESETS[args.config].lam
+    first = next((r for r in runs if r.key.lam == default), runs[0] if runs else None)
+    config = json.loads((first.folder / "run.json").read_text()) if first else {}
     dbt_cfg = config.get("dbt_config", {})
-    seconds = {v: _stat([r["train_seconds"] + r["speaker_seconds"] for r in runs[v]], 1 / 60, 1) for v in VARIANTS}
-    total_minutes = sum(r["train_seconds"] + r["speaker_seconds"] for rs in runs.values() for r in rs) / 60
+    fractions = sorted({r.key.fraction for r in runs}, reverse=True)
+    plot = args.doc.with_name(f"{args.doc.stem}_sr_vs_fraction.png")
     doc = [
         "# DBT ablations on the embedded world (Tables 2-3 of the paper, CPU-sized)",
         "",
-        "Generated by `bench/run_ablations.py aggregate` from artifacts/ablations/*/results.json.",
-        f"Reproduce (2 CPU cores, two runs at a time: these runs trained {total_minutes:.0f} minutes in all, "
-        "plus evaluation):",
+        *provenance(runs, superseded),
         "",
-        "```",
-        f".venv/bin/python bench/run_ablations.py run --seeds {' '.join(map(str, args.seeds))} --config {args.config}",
-        ".venv/bin/python bench/run_ablations.py aggregate"
-        + "".join(f" --speaker-runs {d}" if i == 0 else f" {d}" for i, d in enumerate(args.speaker_runs)),
-        "# one run: crossmap train --phase dbt --dbt-config ablation --variant dbt --seed 0 "
-        "--world artifacts/world --out artifacts/ablations/dbt_s0",
-        *(_command_of(d) for d in args.speaker_runs),
-        "```",
+        f"Generated by `bench/run_ablations.py aggregate` from {_shown(str(args.out))}/*/results.json. "
+        "Each table row names the command that reproduces it (from the run folders' command.txt; "
+        "`$S` runs over the row's seeds).",
         "",
-        "Same budget for every variant: "
+        *how_to(runs),
+        "",
+        "Same budget for every variant and fraction: "
         f"{dbt_cfg.get('pretrain_updates')} pre-training + {dbt_cfg.get('epochs')} x "
         f"{dbt_cfg.get('epoch_updates')} fine-tuning CMT updates of {dbt_cfg.get('batch_size')} episodes "
         f"(CMT d={config.get('cmt_config', {}).get('hidden')}, {dbt_cfg.get('model_size')} preset); "
         f"fine-tuning rollouts follow the teacher with probability {dbt_cfg.get('finetune_teacher_mix', 0.0)} "
         f"(DAgger) and add the teacher-forcing loss at weight {dbt_cfg.get('finetune_teacher_weight', 0.0)}; "
-        f"max {dbt_cfg.get('max_steps')} steps, lambda = {dbt_cfg.get('lam')} on 0..100. "
-        f"Scores are on fixed subsets ({dbt_cfg.get('final_episodes')} instructions per split for navigation, "
-        f"{dbt_cfg.get('final_paths')} paths per split for the speakers, greedy decoding), the same for all runs; "
-        "mean ± sample std over seeds. SPICE-approx is `eval.spice_approx`, a SPICE-style scene-graph "
-        "tuple F-score, NOT official SPICE.",
-        "",
-        "## Navigation (Table 2)",
-        "",
-        *_nav_table(runs),
-        "",
-        "Training minutes per run (CMT loop + separate speaker): "
-        + ", ".join(f"{v} {seconds[v]}" for v in VARIANTS) + ".",
-        "",
-        "Paper orderings, measured:",
-        "",
-        *_ordering(runs),
-        "",
-        "## Speaker (Table 3): CMS vs a separately trained speaker",
-        "",
-        "BLEU-4 and ROUGE-L x 100, CIDEr as pycocoevalcap (0..10), SPICE-approx on 0..100.",
-        "",
-        *_text_table(runs),
-        "",
-        "## DBT per epoch (epoch 0 = end of mutual pre-training)",
-        "",
-        *_epoch_table(runs),
+        f"max {dbt_cfg.get('max_steps')} steps, lambda = {dbt_cfg.get('lam')} on 0..100 unless a table says "
+        f"otherwise. Scores are on fixed subsets ({dbt_cfg.get('final_episodes')} instructions per split for "
+        f"navigation, {dbt_cfg.get('final_paths')} paths per split for the speakers, greedy decoding), the same "
+        "for all runs; mean ± sample std over seeds. A fraction F < 1 keeps a fixed subset of whole train paths "
+        "(the same for every variant and seed, nested across fractions: train/dbt/data.human_subset); the "
+        "other train paths join R2R_aug as unlabeled paths for the speaker. SPICE-approx is "
+        "`eval.spice_approx`, a SPICE-style scene-graph tuple F-score, NOT official SPICE.",
         "",
     ]
+    for fraction in fractions:
+        at = _select(runs, fraction=fraction)
+        human = next((r.result["human_data"] for r in at if "human_data" in r.result), None)
+        size = (f" ({human['kept_instructions']} of {human['train_instructions']} human instructions, "
+                f"{human['kept_paths']} paths)" if human else "")
+        doc += [f"## Navigation (Table 2), human fraction {fraction:g}{size}", "", *_nav_table(at, default), "",
+                "Paper orderings, measured:", "", *_ordering(at, default), "",
+                f"## Speaker (Table 3), human fraction {fraction:g}: CMS vs a separately trained speaker", "",
+                "BLEU-4 and ROUGE-L x 100, CIDEr as pycocoevalcap (0..10), SPICE-approx on 0..100.", "",
+                *_text_table(at, default), ""]
+    if runs:
+        plot.parent.mkdir(parents=True, exist_ok=True)
+        plot_sr_vs_fraction(runs, default, plot)
+        doc += ["## SR against the human fraction", "", f"![val_unseen SR against the human fraction]({plot.name})",
+                ""]
+    if _select(runs, variant="dbt"):
+        doc += ["## The lambda filter (full DBT)", "",
+                "GT instructions the CMS generated in DBT step (2) over all epochs of a run, how many passed "
+                "SPICE-approx >= lambda (those train the CMT), and the SR each lambda gives.", "",
+                *_lambda_table(runs), "",
+                "## DBT per epoch (epoch 0 = end of mutual pre-training)", "", *_epoch_table(runs), ""]
     if args.speaker_runs:
         paths = json.loads((args.speaker_runs[0] / "run.json").read_text())["speaker_config"]["final_paths"]
         doc += [
@@ -253,26 +525,36 @@ def aggregate(args: argparse.Namespace) -> int:
             "trains on ground-truth train paths; the best checkpoint by mean val SPICE-approx is scored on "
             f"{paths} fixed paths per split (greedy). Runs: " + ", ".join(f"`{d}`" for d in args.speaker_runs) + ".",
             "",
+            "```", *(_command_of(d) for d in args.speaker_runs),
+            ".venv/bin/python bench/run_ablations.py aggregate --speaker-runs "
+            + " ".join(_shown(str(d.resolve())) for d in args.speaker_runs), "```", "",
             *_speaker_alone_table(args.speaker_runs),
             "",
         ]
     path = args.doc
-    kept = ""
-    if path.is_file() and MARKER in path.read_text():
-        kept = path.read_text().split(MARKER, 1)[1]
+    kept = path.read_text().split(MARKER, 1)[1] if path.is_file() and MARKER in path.read_text() else ""
+    while kept.lstrip("\n").startswith(MARKER):  # a marker pasted twice
+        kept = kept.lstrip("\n")[len(MARKER):]
     path.write_text("\n".join(doc) + "\n" + MARKER + (kept or "\n"))
     print(f"wrote {path}")
     return 0
 
 
-def main() -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("action", choices=("run", "aggregate"))
     parser.add_argument("--world", type=Path, default=REPO / "artifacts" / "world")
     parser.add_argument("--out", type=Path, default=REPO / "artifacts" / "ablations")
     parser.add_argument("--doc", type=Path, default=REPO / "docs" / "RESULTS_DBT.md")
-    parser.add_argument("--config", default="ablation", help="DBT preset of every run")
+    parser.add_argument("--config", "--dbt-config", dest="config", default="ablation", choices=sorted(DBT_PRESETS),
+                        help="DBT preset of every run")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--fractions", type=float, nargs="+", default=[1.0],
+                        help="shares of the human train instructions (0 < F <= 1; --human-fraction)")
+    parser.add_argument("--lams", type=float, nargs="+", default=[],
+                        help="lambdas for the dbt variant besides the preset's (e.g. 0 20 40)")
+    parser.add_argument("--lam-fractions", type=float, nargs="+",
+                        help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")
     parser.add_argument("--deadline", help="UTC HH:MM: runs get only the minutes left")
@@ -280,7 +562,16 @@ def main() -> int:
                         help="aggregate: also tabulate these `crossmap train --phase speaker` run folders")
     parser.add_argument("--min-minutes", type=float, default=6.0,
                         help="do not start a run with fewer minutes than this before --deadline")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
+    if not all(0.0 < f <= 1.0 for f in args.fractions):
+        parser.error("--fractions: need 0 < F <= 1")
+    if args.lam_fractions is not None and not set(args.lam_fractions) <= set(args.fractions):
+        parser.error("--lam-fractions must be among --fractions")
+    return args
+
+
+def main() -> int:
+    args = parse_args()
     if not (args.world / "world.json").is_file() and args.action == "run":
         raise SystemExit(f"no world at {args.world}: crossmap world make --out {args.world}")
     return run_all(args) if args.action == "run" else aggregate(args)

@@ -1,0 +1,167 @@
+"""bench/run_ablations.py: the sweep's run names and commands, and `aggregate` on synthetic run
+folders (no training): per-fraction tables with their commands, the lambda table, the plot, the
+provenance of the code, legacy folders and the kept discussion."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import statistics
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "run_ablations.py"
+_spec = importlib.util.spec_from_file_location("run_ablations", BENCH)
+ablations = sys.modules["run_ablations"] = importlib.util.module_from_spec(_spec)  # dataclasses look it up
+_spec.loader.exec_module(ablations)
+
+EPOCH_FIELDS = ("epoch", "update", "gt_generated", "gt_passed", "gt_spice_mean", "aug_labeled",
+                "aug_enabled_next", "cms_val_seen_SPICE", "cms_val_unseen_SPICE", "cms_val_seen_BLEU4",
+                "cms_val_unseen_BLEU4", "cmt_val_seen_SR", "cmt_val_unseen_SR", "train_seconds")
+
+
+def _sr(variant: str, fraction: float, lam: float, seed: int) -> float:
+    return round(0.1 * ablations.VARIANTS.index(variant) + 0.2 * fraction + 0.001 * lam + 0.01 * seed, 4)
+
+
+def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, lam: float = 20.0,
+               passed: int = 5) -> None:
+    """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
+    folder.mkdir(parents=True)
+    config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24}
+    if fraction is not None:
+        config["human_fraction"] = fraction
+    (folder / "run.json").write_text(json.dumps({"dbt_config": config, "cmt_config": {"hidden": 128}}))
+    sr = _sr(variant, fraction or 1.0, lam, seed)
+    nav = {s: {"SR": sr, "SPL": sr / 2, "NE": 7.0, "OSR": 0.5} for s in ablations.SPLITS}
+    text = {s: {"BLEU-4": 0.2, "CIDEr": 0.1, "ROUGE-L": 0.4, "SPICE_approx_100": 20.0} for s in ablations.SPLITS}
+    result = {"variant": variant, "seed": seed, "updates": 330, "train_seconds": 600.0, "speaker_seconds": 60.0,
+              "speaker_updates": 330 if variant in ("bt", "dbt") else 0, "navigation": nav,
+              "speaker": text if variant in ("bt", "dbt") else {},
+              "human_data": {"fraction": fraction or 1.0, "kept_paths": 10, "kept_instructions": 30,
+                             "train_paths": 100, "train_instructions": 300, "unlabeled_paths": 90}}
+    (folder / "results.json").write_text(json.dumps(result))
+    with (folder / "epochs.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, EPOCH_FIELDS)
+        writer.writeheader()
+        for epoch in range(3):
+            writer.writerow({k: "" for k in EPOCH_FIELDS} | {
+                "epoch": epoch, "aug_enabled_next": 1, "cmt_val_seen_SR": "0.2", "cmt_val_unseen_SR": "0.2",
+                **({"gt_generated": 64, "gt_passed": passed, "aug_labeled": 128} if epoch else {})})
+
+
+def _args(tmp_path: Path, *extra: str) -> object:
+    return ablations.parse_args(["aggregate", "--out", str(tmp_path / "ablations"), "--doc",
+                                 str(tmp_path / "docs" / "RESULTS_DBT.md"), *extra])
+
+
+def _sweep(tmp_path: Path, args: object) -> None:
+    """Every run of the sweep finished, each folder with the command.txt a launch writes."""
+    for key in ablations.sweep(args):
+        cmd = ablations.train_command(key, args)
+        out = Path(cmd[cmd.index("--out") + 1])
+        _write_run(out, key.variant, key.seed, key.fraction, key.lam, passed=60 if key.lam == 0 else 20)
+        ablations.record_launch(out, cmd)
+
+
+def test_sweep_names_and_commands(tmp_path: Path) -> None:
+    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.1", "0.25", "1.0", "--lams", "0", "20", "40",
+                 "--lam-fractions", "0.1")
+    keys = ablations.sweep(args)
+    names = [k.name(20.0) for k in keys]
+    assert len(keys) == 2 * (3 * 4 + 2) and len(set(names)) == len(names)
+    assert names[:6] == ["type1_f0.1_s0", "type2_f0.1_s0", "bt_f0.1_s0", "dbt_f0.1_s0", "dbt_f0.1_lam0_s0",
+                         "dbt_f0.1_lam40_s0"]
+    assert "dbt_f1_s1" in names and not any("lam" in n and "_f0.1_" not in n for n in names)
+    cmd = ablations.train_command(ablations.RunKey(0.1, "dbt", 40.0, 1), args)
+    assert cmd[cmd.index("--human-fraction") + 1] == "0.1" and cmd[cmd.index("--lam") + 1] == "40"
+    assert cmd[cmd.index("--seed") + 1] == "1" and "--resume" in cmd
+    full = ablations.train_command(ablations.RunKey(1.0, "type1", 20.0, 0), args)
+    assert "--human-fraction" not in full and "--lam" not in full
+    out = tmp_path / "one"
+    out.mkdir()
+    ablations.record_launch(out, cmd)
+    ablations.record_launch(out, cmd)  # a resumed launch adds its commit, not a second command
+    lines = (out / "command.txt").read_text().splitlines()
+    assert len(lines) == 3 and [line.startswith("# commit ") for line in lines] == [False, True, True]
+    assert ablations._command_of(out) == lines[0]
+    assert ablations._commits_of(out)[0].removesuffix("+dirty") == ablations.code_version().removesuffix("+dirty")
+    with pytest.raises(SystemExit):
+        _args(tmp_path, "--fractions", "0")
+    with pytest.raises(SystemExit):
+        _args(tmp_path, "--fractions", "0.5", "--lam-fractions", "0.1")
+
+
+def test_aggregate_tables_plot_and_provenance(tmp_path: Path) -> None:
+    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.1", "1.0", "--lams", "0", "--lam-fractions", "0.1")
+    _sweep(tmp_path, args)
+    doc_path = tmp_path / "docs" / "RESULTS_DBT.md"
+    doc_path.parent.mkdir()
+    doc_path.write_text(f"old tables\n{ablations.MARKER}\n{ablations.MARKER}\n\n## By hand\nkept text\n")
+    assert ablations.aggregate(args) == 0
+    doc = doc_path.read_text()
+    assert doc.count(ablations.MARKER) == 1 and doc.endswith("## By hand\nkept text\n")
+    assert "old tables" not in doc
+    head = ablations.code_version()[:12]
+    assert f"`{head}" in doc and "(32 runs)" not in doc and "different commits" not in doc
+    assert "predate the fixes" not in doc
+    for fraction in ("0.1", "1"):
+        assert f"## Navigation (Table 2), human fraction {fraction} (30 of 300 human instructions" in doc
+    dbt_rows = [line for line in doc.splitlines() if line.startswith("| full CMT (DBT) | 2 |")]
+    assert len(dbt_rows) == 2  # one per fraction; the lambda-0 runs are not mixed in
+    mean = statistics.fmean(_sr("dbt", 0.1, 20.0, s) for s in (0, 1))
+    std = statistics.stdev(_sr("dbt", 0.1, 20.0, s) for s in (0, 1))
+    low = next(line for line in dbt_rows if "--human-fraction 0.1" in line)
+    assert f"{mean:.3f} ± {std:.3f}" in low
+    assert "`for S in 0 1; do " in low and "--seed $S" in low and "dbt_f0.1_s$S --resume" in low
+    assert "--lam" not in low
+    lam_rows = [line for line in doc.splitlines() if line.startswith("| 0.1 | 0 | 2 |")]
+    assert len(lam_rows) == 1 and "| 128 ± 0 | 120 ± 0 | 0.94 |" in lam_rows[0] and "--lam 0" in lam_rows[0]
+    assert any(line.startswith("| 0.1 | 20 | 2 | 128 ± 0 | 40 ± 0 | 0.31 |") for line in doc.splitlines())
+    plot = tmp_path / "docs" / "RESULTS_DBT_sr_vs_fraction.png"
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({plot.name})" in doc
+    assert "## How to run the study" in doc
+    assert ("run --config ablation --seeds 0 1 2 --fractions 0.1 0.25 1.0 --lams 0 20 40 --deadline HH:MM"
+            in doc)  # the whole study, whatever this aggregation's arguments
+    assert "54 runs (4 variants x 3 fractions x 3 seeds, plus dbt at lambda 0 40" in doc
+    assert "about 9.9 CPU-hours of training, 5.0 h wall" in doc  # 54 runs x 11 minutes
+
+
+def test_legacy_folders_aggregate_and_old_code_is_flagged(tmp_path: Path) -> None:
+    """<variant>_s<seed>/ folders of before the sweep (no human_fraction, no command.txt) count as
+    fraction 1; one that a new run replaces is superseded; runs older than issue 12's fixes bring
+    its warning back."""
+    args = _args(tmp_path, "--seeds", "0", "--fractions", "1.0")
+    _sweep(tmp_path, args)
+    root = tmp_path / "ablations"
+    _write_run(root / "type1_s5", "type1", 5, None)
+    _write_run(root / "dbt_s0", "dbt", 0, None)
+    for name in ("type1_s5", "dbt_s0"):
+        os.utime(root / name / "results.json", (1.6e9, 1.6e9))  # 2020: before the fixes
+    runs, superseded = ablations.load_runs(args)
+    assert superseded == [root / "dbt_s0"]
+    assert sorted(r.folder.name for r in runs if r.key.variant in ("dbt", "type1")) == [
+        "dbt_f1_s0", "type1_f1_s0", "type1_s5"]
+    speaker = tmp_path / "speaker_raw"  # a `crossmap train --phase speaker` run, launched by hand
+    speaker.mkdir()
+    (speaker / "run.json").write_text(json.dumps({"speaker_config": {"final_paths": 200}}))
+    text = {s: {"BLEU-4": 0.3, "CIDEr": 0.5, "ROUGE-L": 0.47, "SPICE_approx_100": 30.0} for s in ablations.SPLITS}
+    (speaker / "results.json").write_text(json.dumps({"features": "raw_actions", "updates": 500, "best_update": 450,
+                                                      "train_seconds": 900.0, "speaker": text}))
+    (speaker / "command.txt").write_text(".venv/bin/crossmap train --phase speaker --out speaker_raw\n")
+    args.speaker_runs = [speaker]
+    ablations.aggregate(args)
+    doc = (tmp_path / "docs" / "RESULTS_DBT.md").read_text()
+    assert "| speaker_raw | raw_actions | 500 (450) | 15.0 | 30.00 |" in doc
+    assert ".venv/bin/crossmap train --phase speaker --out speaker_raw\n" in doc
+    assert "| CMT-type1 (no DBT, no path masking) | 2 |" in doc
+    assert "no commit recorded (1 run: type1_s5)" in doc and "different commits" in doc
+    assert "Rows with the runs type1_s5 predate the fixes of issue 12" in doc
+    assert "Superseded by a newer run" in doc and "`dbt_s0`" in doc
+    legacy = next(line for line in doc.splitlines() if line.startswith("| CMT-type1"))
+    assert "`for S in 0; do " in legacy and "type1_f1_s$S --resume" in legacy
+    assert "`for S in 5; do " in legacy and "type1_s$S --resume" in legacy  # what the script launched for it
