@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -207,13 +208,16 @@ def test_type2_masks_the_path_only_in_pretraining(world_dir: Path, tmp_path: Pat
     assert phases == [0] * run.config.pretrain_updates
 
 
-def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun) -> None:
+def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun,
+                                  monkeypatch: pytest.MonkeyPatch) -> None:
     whole = lam0
     for stop_at in (2, 6):  # in pre-training, then inside DBT epoch 1 (pools in the state)
         run = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                      resume=True)
-        run._out_of_time = lambda start, run=run, stop_at=stop_at: run.state.update >= stop_at
-        assert run.run() == {}
+        budget = SimpleNamespace(spent=lambda run=run, stop_at=stop_at: run.state.update >= stop_at)
+        with monkeypatch.context() as patch:
+            patch.setattr(dbt_module, "TimeBudget", lambda max_minutes, budget=budget: budget)
+            assert run.run() == {}
         assert run.state.update == stop_at
         if stop_at == 2:  # a state file from before the human-row cursor: derived from the update
             state_file = tmp_path / "split" / "last" / "dbt_state.json"

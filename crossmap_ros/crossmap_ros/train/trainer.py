@@ -34,6 +34,7 @@ from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, pretrain_loss
 from crossmap_ros.train.run_folder import RunFolder
+from crossmap_ros.train.time_budget import TimeBudget
 from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
@@ -159,7 +160,7 @@ class Trainer:
     def _loop(self) -> None:
         """Train until `updates`, the time budget, or SIGTERM/SIGINT (all end with a checkpoint)."""
         c = self.config
-        start = time.monotonic()
+        budget = TimeBudget(self.options.max_minutes)
         interrupted = []
         previous = {sig: signal.signal(sig, lambda *_: interrupted.append(True))
                     for sig in (signal.SIGTERM, signal.SIGINT)}
@@ -179,8 +180,7 @@ class Trainer:
                 eps = c.batch_size * self.info.world_size / max(seconds, 1e-9)
                 self.train_log.append({"update": self.update, "phase": phase, "loss": f"{loss:.5f}",
                                        "episodes_per_s": f"{eps:.2f}", "train_seconds": f"{self.train_seconds:.1f}"})
-            out_of_time = self.options.max_minutes is not None and (
-                time.monotonic() - start > 60.0 * self.options.max_minutes)
+            out_of_time = budget.spent()
             stop = dist_utils.any_true(out_of_time or bool(interrupted), self.info, self.device)
             if self.update % c.eval_every == 0 or self.update == c.updates or stop:
                 self._periodic_evaluation()

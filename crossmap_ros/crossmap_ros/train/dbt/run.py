@@ -58,6 +58,7 @@ from crossmap_ros.train.evaluate import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
 from crossmap_ros.train.rollout import rollout
 from crossmap_ros.train.run_folder import RunFolder
+from crossmap_ros.train.time_budget import TimeBudget
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config, speaker_loss,
@@ -171,7 +172,7 @@ class DBTRun:
     def _loop(self) -> bool:
         """Train until done or out of time; True when all updates ran."""
         c, s = self.config, self.state
-        start = time.monotonic()
+        budget = TimeBudget(self.max_minutes)
         if c.variant == "bt":
             self._separate_speaker()
         bar = tqdm(total=c.updates, initial=s.update, desc=f"dbt:{c.variant}", mininterval=5.0,
@@ -190,7 +191,7 @@ class DBTRun:
             epoch_end = s.update >= c.pretrain_updates and (s.update - c.pretrain_updates) % c.epoch_updates == 0
             if epoch_end:
                 self._end_epoch(epoch)
-            out_of_time = self._out_of_time(start)
+            out_of_time = budget.spent()
             if epoch_end or s.update % c.checkpoint_every == 0 or out_of_time:
                 self._checkpoint()
             if out_of_time and s.update < c.updates:
@@ -198,10 +199,6 @@ class DBTRun:
                 return False
         bar.close()
         return True
-
-    def _out_of_time(self, start: float) -> bool:
-        """The time budget of this invocation (--max-minutes) is spent."""
-        return self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
 
     # ----- steps -----------------------------------------------------------------------------
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:

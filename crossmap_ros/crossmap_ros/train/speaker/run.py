@@ -35,6 +35,7 @@ from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.data import epoch_batches
 from crossmap_ros.train.run_folder import RunFolder
+from crossmap_ros.train.time_budget import TimeBudget
 from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
@@ -89,7 +90,7 @@ class SpeakerRun:
 
     def _loop(self) -> bool:
         c, train = self.config, self.data["train"]
-        start = time.monotonic()
+        budget = TimeBudget(self.max_minutes)
         bidirectional = c.features == "cmt_o_a"
         bar = tqdm(total=c.updates, initial=self.update, desc=f"speaker:{c.features}", mininterval=5.0,
                    disable=not self.progress)
@@ -111,7 +112,7 @@ class SpeakerRun:
             bar.set_postfix(loss=f"{loss:.3f}", best_spice=f"{self.best:.2f}")
             if self.update % c.eval_every == 0 or self.update == c.updates:
                 self._evaluate()
-            out_of_time = self.max_minutes is not None and time.monotonic() - start > 60 * self.max_minutes
+            out_of_time = budget.spent()
             if self.update % c.checkpoint_every == 0 or out_of_time or self.update == c.updates:
                 self._checkpoint()
             if out_of_time and self.update < c.updates:
