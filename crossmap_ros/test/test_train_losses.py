@@ -6,27 +6,18 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
-from train_worlds import make_grid_world
+from train_worlds import tiny_cmt_on_grid
 
-from crossmap_ros.model.language import InstructionTokenizer
-from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import IGNORE, InstructionDataset, teacher_forced
-from crossmap_ros.train.env import NavEnv, WorldTables
+from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.losses import finetune_loss, pretrain_loss
-from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[NavEnv, InstructionDataset, torch.nn.Module]:
-    world = World.load(make_grid_world(tmp_path_factory.mktemp("grid")))
-    tables = WorldTables.build(world)
-    data = InstructionDataset.build(world.split("train"), InstructionTokenizer(), "none")
-    config = TrainConfig(model_size="tiny", max_steps=8)
-    torch.manual_seed(0)
-    model = build_model("cmt", model_config("cmt", config, tables.feature_dim)).eval()  # no dropout
-    return NavEnv(tables, config.max_steps), data, model
+    return tiny_cmt_on_grid(tmp_path_factory.mktemp("grid"), max_steps=8)
 
 
 def test_masked_positions_carry_only_the_masked_action_target(setup) -> None:

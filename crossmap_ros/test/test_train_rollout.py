@@ -5,25 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from train_worlds import make_grid_world
+from train_worlds import tiny_cmt_on_grid
 
-from crossmap_ros.model.language import InstructionTokenizer
-from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
-from crossmap_ros.train.env import NavEnv, WorldTables
+from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.rollout import rollout
-from crossmap_ros.world.world import World
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[NavEnv, InstructionDataset, torch.nn.Module]:
-    world = World.load(make_grid_world(tmp_path_factory.mktemp("grid")))
-    tables = WorldTables.build(world)
-    data = InstructionDataset.build(world.split("train"), InstructionTokenizer(), "none")
-    config = TrainConfig(model_size="tiny", max_steps=10)
-    torch.manual_seed(0)
-    model = build_model("cmt", model_config("cmt", config, tables.feature_dim)).eval()
-    return NavEnv(tables, config.max_steps), data, model
+    return tiny_cmt_on_grid(tmp_path_factory.mktemp("grid"), max_steps=10)
 
 
 def _goal_reached(data: InstructionDataset, rows: np.ndarray, trajectories: list[dict]) -> float:

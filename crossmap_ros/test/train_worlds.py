@@ -76,3 +76,22 @@ def make_grid_world(root: Path, seed: int = 0, per_split: int = 12) -> Path:
             "semantic_dim": 0, "features": "features/panorama.tsv"}
     (root / "world.json").write_text(json.dumps(meta))
     return root
+
+
+def tiny_cmt_on_grid(root: Path, max_steps: int):
+    """(NavEnv, train InstructionDataset, tiny CMT in eval mode: no dropout) on a fresh grid world."""
+    import torch
+
+    from crossmap_ros.model.language import InstructionTokenizer
+    from crossmap_ros.train.config import TrainConfig, build_model, model_config
+    from crossmap_ros.train.data import InstructionDataset
+    from crossmap_ros.train.env import NavEnv, WorldTables
+    from crossmap_ros.world.world import World
+
+    world = World.load(make_grid_world(root))
+    tables = WorldTables.build(world)
+    data = InstructionDataset.build(world.split("train"), InstructionTokenizer(), "none")
+    config = TrainConfig(model_size="tiny", max_steps=max_steps)
+    torch.manual_seed(0)
+    model = build_model("cmt", model_config("cmt", config, tables.feature_dim)).eval()
+    return NavEnv(tables, config.max_steps), data, model
