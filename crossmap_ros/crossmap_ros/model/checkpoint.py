@@ -157,9 +157,9 @@ def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
 def load_model(directory: str | Path, device: str | torch.device = "cpu") -> nn.Module:
     """Build the model from config.json and load model.safetensors; returned in eval mode."""
     directory = Path(directory)
-    kind, config, _ = read_config(directory)
+    kind, config, meta = read_config(directory)
     model = MODEL_KINDS[kind].model_class(config, pretrained_words=False)
-    return load_weights(directory, model).to(device).eval()
+    return _fill(model, directory, meta).to(device).eval()
 
 
 def load_weights(directory: str | Path, model: nn.Module) -> nn.Module:
@@ -169,6 +169,11 @@ def load_weights(directory: str | Path, model: nn.Module) -> nn.Module:
     kind, _, meta = read_config(directory)
     if kind != model_kind(model):
         raise CheckpointError(f"{directory}: holds a {kind!r} model, not a {model_kind(model)!r} one")
+    return _fill(model, directory, meta)
+
+
+def _fill(model: nn.Module, directory: Path, meta: dict[str, Any]) -> nn.Module:
+    """model.safetensors of `directory` (config.json already read as `meta`) into `model`."""
     weights = _load_tensors(directory / "model.safetensors")
     weights = restore_weights(meta, weights, str(directory))  # compact (shipped) checkpoints
     _check_weights(model, weights, directory)
