@@ -66,9 +66,10 @@ def test_shapes_and_candidate_masks() -> None:
     assert probs.argmax(-1).lt(1 + batch.cand_mask[valid].sum(-1)).all()
 
 
-def test_padding_does_not_change_valid_steps() -> None:
+@pytest.mark.parametrize("word_attention", [False, True])
+def test_padding_does_not_change_valid_steps(word_attention: bool) -> None:
     """Episode 1 (length 3) alone must give the same outputs as inside the padded batch."""
-    model = CrossMapTransformer(tiny_config()).eval()
+    model = CrossMapTransformer(tiny_config(word_attention=word_attention)).eval()
     batch, _ = random_batch()
     full = model(batch).logits[1, :3]
     one = NavBatch(
@@ -78,8 +79,9 @@ def test_padding_does_not_change_valid_steps() -> None:
     torch.testing.assert_close(model(one).logits[0], full, atol=1e-5, rtol=0)
 
 
-def test_step_by_step_equals_teacher_forced() -> None:
-    model = CrossMapTransformer(tiny_config()).eval()
+@pytest.mark.parametrize("word_attention", [False, True])
+def test_step_by_step_equals_teacher_forced(word_attention: bool) -> None:
+    model = CrossMapTransformer(tiny_config(word_attention=word_attention)).eval()
     batch, _ = random_batch(seed=3)
     with torch.no_grad():
         full = model(batch)
@@ -126,6 +128,23 @@ def test_trainable_action_features_carry_gradient_into_the_first_action_layer() 
     o_a.sum().backward()
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.action_layer1.parameters())
     assert all(p.grad is None for p in model.action_layer2.parameters())
+
+
+def test_word_attention_is_an_option_that_trains() -> None:
+    """Off: no extra parameters (the paper's model, old checkpoints load). On: the decoder's word
+    cross-attention gets gradient from the action loss, and an old config dict without the field
+    still loads, as off."""
+    plain = CrossMapTransformer(tiny_config())
+    assert plain.word_attention is None
+    assert not any(name.startswith("word_attention") for name in plain.state_dict())
+    model = CrossMapTransformer(tiny_config(word_attention=True)).train()
+    batch, targets = random_batch(seed=5)
+    logits = model(batch).logits
+    torch.nn.functional.cross_entropy(logits.flatten(0, 1), targets.flatten(), ignore_index=-100).backward()
+    grads = [p.grad for p in model.word_attention.parameters()]
+    assert all(g is not None for g in grads) and sum(float(g.abs().sum()) for g in grads) > 0
+    old = {k: v for k, v in tiny_config().to_dict().items() if k != "word_attention"}
+    assert CMTConfig.from_dict(old).word_attention is False
 
 
 def test_step_beyond_max_actions_raises() -> None:

@@ -42,7 +42,8 @@ Changes since the first commit: class attribute `supports_path_masking` (True he
 the Seq2Seq baseline, which has the same interface otherwise); public `action_features` (o_a of
 an action-token sequence alone, what the speaker reads), which the speaker used to rebuild from
 the decoder's private parts; its `trainable` switch (DBT's mutual training); `sample_path_mask`
-no longer forces one mask per episode.
+no longer forces one mask per episode; the `word_attention` option (the decoder also attends
+to the word states; off by default, so the paper's model and old checkpoints are unchanged).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ from torch import nn
 from ..world.geometry import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM
 from .config import CMTConfig
 from .language import SubwordEmbedding
-from .layers import CrossModalBlock, KeyValue, SelfBlock, causal_mask, key_mask
+from .layers import CrossBlock, CrossModalBlock, KeyValue, SelfBlock, causal_mask, key_mask
 
 
 @dataclass
@@ -97,12 +98,15 @@ class TextMemory:
     env_mask: torch.Tensor | None  # (B, F) environment-dropout scale, None in eval
     queries: torch.Tensor  # (B, H, L or 1, D/H)
     memory: KeyValue  # (B, H, L, D/H) each
+    word_memory: KeyValue | None = None
+    """The decoder's word keys/values (B, H, L, D/H) each; None unless config.word_attention."""
 
     def select(self, index: torch.Tensor) -> TextMemory:
         """Rows `index` (e.g. the episodes still running, or the episode of each step)."""
         env = None if self.env_mask is None else self.env_mask[index]
         memory = (self.memory[0][index], self.memory[1][index])
-        return TextMemory(self.states[index], self.mask[index], env, self.queries[index], memory)
+        words = None if self.word_memory is None else (self.word_memory[0][index], self.word_memory[1][index])
+        return TextMemory(self.states[index], self.mask[index], env, self.queries[index], memory, words)
 
 
 @dataclass
@@ -162,6 +166,7 @@ class CrossMapTransformer(nn.Module):
         self.action_layer1 = SelfBlock(d, c.heads, c.ff_dim, c.dropout)
         self.fuse = nn.Linear(3 * d, d)
         self.action_layer2 = SelfBlock(d, c.heads, c.ff_dim, c.dropout)
+        self.word_attention = CrossBlock(d, c.heads, c.ff_dim, c.dropout) if c.word_attention else None
         self.action_ln = nn.LayerNorm(d)
         self.cand_in = nn.Linear(c.view_dim + EDGE_ANGLE_DIM, d)
         self.stop = nn.Parameter(torch.zeros(d))
@@ -181,7 +186,8 @@ class CrossMapTransformer(nn.Module):
             keep = 1.0 - self.config.env_dropout
             shape = (input_ids.shape[0], self.config.view_dim)
             env = torch.bernoulli(torch.full(shape, keep, device=states.device)) / keep
-        return TextMemory(states, mask, env, queries, first_vis.cross_memory(states))
+        words = None if self.word_attention is None else self.word_attention.cross_memory(states)
+        return TextMemory(states, mask, env, queries, first_vis.cross_memory(states), words)
 
     @staticmethod
     def _drop_padding_columns(
@@ -238,6 +244,16 @@ class CrossMapTransformer(nn.Module):
         logits = (keys @ h.unsqueeze(-1)).squeeze(-1) / math.sqrt(h.shape[-1])
         valid = F.pad(cand_mask.bool(), (1, 0), value=True)  # STOP is always valid
         return logits.masked_fill(~valid, float("-inf"))
+
+    def _attend_words(self, y: torch.Tensor, text: TextMemory) -> torch.Tensor:
+        """y (B, T, D) after the second action layer, cross-attending to the instruction's
+        layer-1 word states when config.word_attention (unchanged otherwise)."""
+        if self.word_attention is None:
+            return y
+        assert text.word_memory is not None
+        return self.word_attention.cross_from(
+            y, self.word_attention.cross_queries(y), text.word_memory, key_mask(text.mask)
+        )
 
     def _action_tokens(
         self, action_inputs: torch.Tensor, start: int, mask_actions: torch.Tensor | None
@@ -300,7 +316,7 @@ class CrossMapTransformer(nn.Module):
         y, _ = self.action_layer2(
             self.fuse(torch.cat([o_a, context], dim=-1)), mask=causal_mask(t, views.device)
         )
-        h_a = self.action_ln(y)
+        h_a = self.action_ln(self._attend_words(y, text))
         logits = self._score(h_a, cand_feats, batch.cand_angles, batch.cand_mask)
         mask_logits = None
         if mask_actions is not None:  # position m scores the options of step m-1
@@ -360,5 +376,6 @@ class CrossMapTransformer(nn.Module):
         o_a, kv1 = self.action_layer1(x, past=None if cache is None else cache.layers[0])
         y = self.fuse(torch.cat([o_a[:, 0], h_l, h_v], dim=-1)).unsqueeze(1)
         y, kv2 = self.action_layer2(y, past=None if cache is None else cache.layers[1])
+        y = self._attend_words(y, text)
         logits = self._score(self.action_ln(y[:, 0]), cand_feats, cand_angles, cand_mask)
         return logits, o_a[:, 0], ActionCache([kv1, kv2])

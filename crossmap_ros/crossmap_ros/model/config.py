@@ -79,6 +79,10 @@ class CMTConfig(_JsonConfig):
     word_dim: int = MINILM_DIM  # subword embedding size; projected to `hidden` when different
     pretrained_words: bool = True  # initialise subword/position embeddings from MiniLM
     freeze_words: bool = False
+    word_attention: bool = False
+    """The action decoder also cross-attends to the instruction's word states after each step's
+    self-attention (an option of issue 13, off in every preset): in the paper it reads only one
+    [CLS] summary per step, which nothing ties to progress through the instruction."""
 
     def __post_init__(self) -> None:
         _check_heads("CMTConfig", self.hidden, self.heads)

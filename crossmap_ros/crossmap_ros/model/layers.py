@@ -97,26 +97,22 @@ class SelfBlock(nn.Module):
         return x + self.ff(self.ln_ff(x)), kv
 
 
-class CrossModalBlock(nn.Module):
-    """Self-attention within a modality, then cross-attention to the other, then feed-forward.
+class CrossBlock(nn.Module):
+    """Cross-attention to a memory, then feed-forward (pre-norm, residual).
 
-    Split into `self_attend` and `cross_attend` (and that into queries, memory and the rest) so
-    the CMT can compute what depends only on the instruction once per episode, not once per
-    step, and run the last layer's cross-attention and feed-forward for the [CLS] token alone.
-    """
+    Split into queries, memory and the rest so that a memory which depends only on the
+    instruction is projected once per episode, not once per step."""
 
     def __init__(self, hidden: int, heads: int, ff_dim: int, dropout: float) -> None:
         super().__init__()
-        self.ln_self = nn.LayerNorm(hidden)
-        self.self_attn = Attention(hidden, heads, dropout)
+        self._add_cross(hidden, heads, ff_dim, dropout)
+
+    def _add_cross(self, hidden: int, heads: int, ff_dim: int, dropout: float) -> None:
         self.ln_cross = nn.LayerNorm(hidden)
         self.ln_memory = nn.LayerNorm(hidden)
         self.cross_attn = Attention(hidden, heads, dropout)
         self.ln_ff = nn.LayerNorm(hidden)
         self.ff = FeedForward(hidden, ff_dim, dropout)
-
-    def self_attend(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        return x + self.self_attn(self.ln_self(x), mask=mask)[0]
 
     def cross_attend(
         self, x: torch.Tensor, memory: torch.Tensor, memory_mask: torch.Tensor | None
@@ -136,6 +132,24 @@ class CrossModalBlock(nn.Module):
         """`cross_attend` from precomputed queries (of x) and memory keys/values."""
         x = x + self.cross_attn.attend(queries, memory, memory_mask)
         return x + self.ff(self.ln_ff(x))
+
+
+class CrossModalBlock(CrossBlock):
+    """Self-attention within a modality, then cross-attention to the other, then feed-forward.
+
+    Split into `self_attend` and `cross_attend` (and that into queries, memory and the rest) so
+    the CMT can compute what depends only on the instruction once per episode, not once per
+    step, and run the last layer's cross-attention and feed-forward for the [CLS] token alone.
+    """
+
+    def __init__(self, hidden: int, heads: int, ff_dim: int, dropout: float) -> None:
+        nn.Module.__init__(self)  # self-attention first: the parameter (and init) order of old runs
+        self.ln_self = nn.LayerNorm(hidden)
+        self.self_attn = Attention(hidden, heads, dropout)
+        self._add_cross(hidden, heads, ff_dim, dropout)
+
+    def self_attend(self, x: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        return x + self.self_attn(self.ln_self(x), mask=mask)[0]
 
 
 def key_mask(valid: torch.Tensor) -> torch.Tensor:
