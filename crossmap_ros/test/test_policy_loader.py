@@ -58,7 +58,7 @@ def _robot_path(policy: NavigationPolicy, tables: WorldTables, item) -> list[str
         edges = [CandidateEdge(tables.keys[tables.cand_target[node, s]][1], float(tables.cand_heading[node, s]),
                                float(tables.cand_elevation[node, s]), float(tables.cand_distance[node, s]))
                  for s in slots]
-        decision = policy.step(tables.features[node], heading, edges)
+        decision = policy.step(tables.panoramas(np.array([node]))[0], heading, edges)
         if decision.stop:
             return path
         node, heading = int(tables.cand_target[node, slots[decision.index - 1]]), decision.heading

@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import csv
 import json
+import mmap
 from pathlib import Path
 
 import h5py
@@ -13,6 +14,7 @@ import numpy as np
 import pytest
 
 from crossmap_ros.cli import main
+from crossmap_ros.train.env import WorldTables
 from crossmap_ros.world.feature_import import graph_keys, import_features
 from crossmap_ros.world.features import FeatureFormatError
 from crossmap_ros.world.graph import load_scans, write_connectivity
@@ -80,6 +82,32 @@ def test_resnet_tsv_becomes_a_float16_memory_map(tmp_path: Path) -> None:
         assert got.dtype == np.float32 and not got.flags.writeable
         np.testing.assert_allclose(got, arr, rtol=1e-3, atol=1e-3)  # float16 rounding only
     assert len(world.split("train")) == 1
+
+
+def test_training_tables_keep_the_memory_map(tmp_path: Path) -> None:
+    """The env's tables index the store's float16 memory map (no float32 copy of the file) and
+    gather float32 rows per batch: a 3 GB ResNet-152 set costs its batches, not its size."""
+    data = _data_dir(tmp_path / "data")
+    feats = _features(RESNET_DIM)
+    source = tmp_path / "ResNet-152-imagenet.tsv"
+    _write_r2r_tsv(source, feats)
+    link_real_world(data, tmp_path / "world", progress=False, features=source)
+    world = World.load(tmp_path / "world")
+    tables = WorldTables.build(world)
+    assert tables.features.dtype == np.float16 and np.shares_memory(tables.features, world.features.array)
+    base = tables.features
+    while base is not None and not isinstance(base, mmap.mmap):  # the view's chain ends at the file's mapping
+        base = base.base
+    assert isinstance(base, mmap.mmap)
+    nodes = np.arange(len(tables.keys))[::-1].copy()
+    views = tables.panoramas(nodes)
+    assert views.dtype == np.float32 and views.shape == (len(nodes), 36, RESNET_DIM)
+    for node, panorama in zip(nodes, views):
+        np.testing.assert_array_equal(panorama, world.features.get(*tables.keys[node]))
+    obs = tables.observe(nodes, np.zeros(len(nodes), np.float32))
+    np.testing.assert_array_equal(obs.views, views)
+    slot = np.flatnonzero(tables.cand_mask[nodes[0]])[0]
+    np.testing.assert_array_equal(obs.cand_feats[0, slot], views[0, tables.cand_view[nodes[0], slot]])
 
 
 def test_hamt_hdf5_per_viewpoint_datasets(tmp_path: Path) -> None:

@@ -36,7 +36,11 @@ class WorldTables:
     """Global node id -> (scan, viewpoint)."""
     index: dict[tuple[str, str], int]
     features: np.ndarray
-    """(N, 36, F) float32 panorama features."""
+    """(M, 36, F) panorama features as the world's store keeps them: its rows, its dtype (float16
+    or float32) and, for a memory-mapped store, its mapping, so a 3 GB ResNet-152 file is never
+    copied whole; `panoramas` and `observe` gather rows through `feature_row` into float32."""
+    feature_row: np.ndarray
+    """(N,) int64 row of `features` for each global node id."""
     cand_target: np.ndarray
     """(N, C) int64 global id of each adjacent node, -1 where padded."""
     cand_heading: np.ndarray
@@ -92,9 +96,9 @@ class WorldTables:
                 target[g, j] = index[(scan, other)]
                 heading[g, j], elevation[g, j], dist[g, j] = h, e, d
                 view[g, j] = view_index(h, e)
-        features = np.stack([world.features.get(scan, vp) for scan, vp in keys]).astype(np.float32)
         tables = cls(
-            keys=keys, index=index, features=features, cand_target=target, cand_heading=heading,
+            keys=keys, index=index, features=world.features.array, feature_row=world.features.rows_of(keys),
+            cand_target=target, cand_heading=heading,
             cand_elevation=elevation, cand_distance=dist, cand_view=view, cand_mask=target >= 0,
             scan_of=np.asarray(scan_of, dtype=np.int64), local_of=np.asarray(local_of, dtype=np.int64),
             teacher=[], distance=[],
@@ -124,6 +128,10 @@ class WorldTables:
         hit = next_hop[:, :, None] == targets[:, None, :]  # (cur, goal, C)
         teacher = np.where(hit.any(axis=2), hit.argmax(axis=2) + 1, STOP).astype(np.int16)
         return teacher, distance.astype(np.float32)
+
+    def panoramas(self, nodes: np.ndarray) -> np.ndarray:
+        """(K, 36, F) float32 panorama features of global node ids `nodes` (a fresh array)."""
+        return self.features[self.feature_row[nodes]].astype(np.float32, copy=False)
 
     def node_ids(self, scan: str, viewpoints: Sequence[str]) -> np.ndarray:
         return np.asarray([self.index[(scan, vp)] for vp in viewpoints], dtype=np.int64)
@@ -156,8 +164,8 @@ class WorldTables:
             views = np.zeros((len(nodes), NUM_VIEWS, self.feature_dim), dtype=np.float32)
             cand_feats = np.zeros((len(nodes), self.max_candidates, self.feature_dim), dtype=np.float32)
         else:
-            views = self.features[nodes]
-            cand_feats = self.features[nodes[:, None], self.cand_view[nodes]]
+            views = self.panoramas(nodes)
+            cand_feats = views[np.arange(len(nodes))[:, None], self.cand_view[nodes]]
             cand_feats[~mask] = 0.0
         return Observation(views, view_angles, cand_feats, cand_angles, mask)
 

@@ -106,6 +106,23 @@ class FeatureStore:
         """F, the length of one view's feature vector."""
         return int(self._array.shape[2])
 
+    @property
+    def array(self) -> np.ndarray:
+        """The read-only (N, 36, F) rows in file order and stored dtype (float16 or float32), still
+        memory-mapped when the store is: index it with `rows_of`, convert what you gather."""
+        return self._array
+
+    def rows_of(self, keys: Iterable[Key]) -> np.ndarray:
+        """(K,) int64 row of each (scan, viewpoint) in `array`; MissingFeatureError names the first
+        key the store lacks."""
+        rows = []
+        for scan, vp in keys:
+            row = self._index.get((scan, vp))
+            if row is None:
+                raise MissingFeatureError(f"{self.source}: no features for scan {scan} viewpoint {vp}")
+            rows.append(row)
+        return np.asarray(rows, dtype=np.int64)
+
     def get(self, scan: str, vp: str) -> np.ndarray:
         """(36, F) float32 read-only features of viewpoint `vp` in `scan`."""
         row = self._index.get((scan, vp))
