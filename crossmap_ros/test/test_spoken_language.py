@@ -65,6 +65,15 @@ def test_synonyms_leave_no_template_room_name_and_are_deterministic() -> None:
     assert synonyms(TEXT, HELD_OUT, np.random.default_rng(1), rate=0.0) == TEXT
 
 
+def test_synonyms_can_replace_one_kind_of_word_only() -> None:
+    """`only` (bench/robustness_breakdown.py's room / verb / stop-phrase copies) leaves every other
+    template phrase as it was."""
+    rooms = {n for names in ROOM_WORDS.values() for n in names}
+    out = synonyms(TEXT, HELD_OUT, np.random.default_rng(1), only=rooms)
+    assert out != TEXT and out.startswith("Walk out of the") and "make a left turn" in out.lower()
+    assert synonyms(TEXT, HELD_OUT, np.random.default_rng(1), only=set()) == TEXT
+
+
 def test_every_replacement_is_absent_from_the_templates(template_text: str) -> None:
     """No replacement phrase of either vocabulary occurs in the generator's own instructions."""
     for vocabulary in (HELD_OUT, AUGMENT):

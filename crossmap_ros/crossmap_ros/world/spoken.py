@@ -12,7 +12,7 @@ so a model trained with augmentation is still evaluated on words it never saw.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Container, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -117,10 +117,14 @@ def polite(text: str, vocabulary: Vocabulary, rng: np.random.Generator) -> str:
     return f"{opener} {body}, {closer}."
 
 
-def synonyms(text: str, vocabulary: Vocabulary, rng: np.random.Generator, rate: float = 1.0) -> str:
-    """Template phrases replaced (each with probability `rate`) by the vocabulary's words."""
+def synonyms(text: str, vocabulary: Vocabulary, rng: np.random.Generator, rate: float = 1.0,
+             only: Container[str] | None = None) -> str:
+    """Template phrases replaced (each with probability `rate`) by the vocabulary's words; with
+    `only`, just the template phrases (lower case) it holds, to measure one kind of word at a time."""
 
     def swap(match: re.Match[str]) -> str:
+        if only is not None and match.group(0).lower() not in only:
+            return match.group(0)
         if rate < 1.0 and rng.random() >= rate:
             return match.group(0)
         options = vocabulary.table[match.group(0).lower()]
