@@ -89,6 +89,16 @@ def test_held_out_and_augment_vocabularies_share_no_new_word(template_text: str)
     assert not held & augment, held & augment
 
 
+def test_no_augment_phrase_is_a_held_out_phrase_spelled_apart() -> None:
+    """"wash room" (augmentation, for the laundry room) taught the spelling of "washroom" (held out,
+    for the bathroom) and a conflicting room for it: no phrase of one vocabulary may equal one of
+    the other once spaces and hyphens are dropped."""
+    def joined(vocabulary) -> set[str]:
+        return {re.sub(r"[\s-]", "", phrase.lower()) for options in vocabulary.table.values() for phrase in options}
+
+    assert not joined(HELD_OUT) & joined(AUGMENT), joined(HELD_OUT) & joined(AUGMENT)
+
+
 def test_rewritten_episodes_keep_paths_and_change_only_words(world_dir: Path) -> None:
     episodes = World.load(world_dir).split("val_unseen")
     for kind in REWRITES:

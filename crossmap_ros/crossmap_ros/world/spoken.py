@@ -86,7 +86,7 @@ AUGMENT = Vocabulary(
         "kitchen": ("cookhouse", "galley"), "living room": ("parlor", "lounge room"),
         "bedroom": ("bed room", "bedchamber"), "bathroom": ("powder room", "loo"),
         "hallway": ("passage", "gallery"), "dining room": ("dinner room", "dinette"),
-        "office": ("home office", "studio"), "laundry room": ("wash room",),
+        "office": ("home office", "studio"), "laundry room": ("linen room",),
         "garage": ("car shed",), "closet": ("storage room", "pantry"), "balcony": ("deck",),
         "porch": ("stoop", "patio"), "family room": ("playroom", "tv room"),
         "stairs": ("stairwell",), "entryway": ("mudroom", "front hall"),
