@@ -62,6 +62,19 @@ def test_resume_continues_identically(world_dir: Path, tmp_path: Path) -> None:
     assert _losses(straight) == _losses(split)
 
 
+def test_resume_uses_the_learning_rate_it_is_given(world_dir: Path, tmp_path: Path) -> None:
+    """`--resume --lr X` trains on at X, as run.json then says (the restored Adam state used to
+    bring back the old lr with it)."""
+    out = tmp_path / "run"
+    args = ["train", "--world", str(world_dir), "--out", str(out), *TINY, "--pretrain-updates", "6",
+            "--checkpoint-every", "4"]
+    assert main([*args, "--updates", "4", "--lr", "1e-3"]) == 0
+    assert main([*args, "--updates", "8", "--lr", "1e-4", "--resume"]) == 0
+    groups = json.loads((out / "last" / "optimizer.json").read_text())["param_groups"]
+    assert [g["lr"] for g in groups] == [1e-4] * len(groups)
+    assert json.loads((out / "run.json").read_text())["train_config"]["lr"] == 1e-4
+
+
 def test_eval_checkpoint_writes_valid_trajectories(run_dir: Path, world_dir: Path, tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "traj.json"

@@ -45,6 +45,13 @@ class RunConfig:
         params = [p for p in model.parameters() if p.requires_grad]
         return torch.optim.Adam(params, lr=self.lr, betas=self.betas, weight_decay=self.weight_decay)
 
+    def apply_adam_settings(self, optimizer: torch.optim.Optimizer) -> None:
+        """Set lr, betas and weight decay of every param group from this block. A restored Adam
+        state carries the param_groups it was saved with, so without this a resumed run's `--lr`
+        would be recorded in run.json and silently not used."""
+        for group in optimizer.param_groups:
+            group.update(lr=self.lr, betas=tuple(self.betas), weight_decay=self.weight_decay)
+
     def clip_gradients(self, model: nn.Module) -> None:
         """Scale the model's gradients to norm grad_clip at most (no-op when grad_clip is 0)."""
         if self.grad_clip > 0:

@@ -141,6 +141,7 @@ class Trainer:
     def _resume(self) -> None:
         counters = load_state(self.folder.last, self.model, self.optimizer, self.generator,
                               self.info.rank, self.device)
+        self.config.apply_adam_settings(self.optimizer)
         self.update = counters["update"]
         self.train_seconds = counters["train_seconds"]
         self.best = counters["best"]

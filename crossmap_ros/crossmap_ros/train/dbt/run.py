@@ -454,9 +454,11 @@ class DBTRun:
         last = self.folder.last
         self.cmt.load_state_dict(load_model(last / "cmt", self.device).state_dict())
         load_optimizer_state(last / "cmt", self.cmt_opt, self.device)
+        self.config.apply_adam_settings(self.cmt_opt)
         if self.speaker is not None:
             self.speaker.load_state_dict(load_model(last / "speaker", self.device).state_dict())
             load_optimizer_state(last / "speaker", self.speaker_opt, self.device)
+            self.config.apply_adam_settings(self.speaker_opt)
         saved = json.loads((last / "dbt_state.json").read_text())
         fields = saved["state"]
         fields.setdefault("human_rows_used", fields["update"] * self.config.batch_size)

@@ -170,6 +170,7 @@ class SpeakerRun:
         last = self.folder.last
         load_weights(last, self.speaker)
         load_optimizer_state(last, self.optimizer, self.device)
+        self.config.apply_adam_settings(self.optimizer)
         state = json.loads((last / "speaker_state.json").read_text())
         self.update, self.train_seconds, self.best = state["update"], state["train_seconds"], state["best"]
         set_rng_state(state["rng"], self.generator)
