@@ -122,7 +122,9 @@ def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Pat
     head = _git("rev-parse", "HEAD")
     return {
         "commands": commands,
-        "commit": commit or head, "export_commit": head, "export_tree_dirty": bool(_git("status", "--porcelain")),
+        "commit": commit or head, "export_commit": head,
+        # tracked files only: an untracked scratch file or link is not a change to the code
+        "export_tree_dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
         "exported_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "world": {"dir": str(world_dir), "name": world_meta.get("name"), "seed": world_meta.get("seed"),
                   "houses": world_meta.get("houses"),
