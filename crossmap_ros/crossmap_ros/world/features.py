@@ -115,20 +115,17 @@ class FeatureStore:
     def rows_of(self, keys: Iterable[Key]) -> np.ndarray:
         """(K,) int64 row of each (scan, viewpoint) in `array`; MissingFeatureError names the first
         key the store lacks."""
-        rows = []
-        for scan, vp in keys:
-            row = self._index.get((scan, vp))
-            if row is None:
-                raise MissingFeatureError(f"{self.source}: no features for scan {scan} viewpoint {vp}")
-            rows.append(row)
-        return np.asarray(rows, dtype=np.int64)
+        return np.asarray([self._row_of(scan, vp) for scan, vp in keys], dtype=np.int64)
 
     def get(self, scan: str, vp: str) -> np.ndarray:
         """(36, F) float32 read-only features of viewpoint `vp` in `scan`."""
+        return self._row(self._row_of(scan, vp))
+
+    def _row_of(self, scan: str, vp: str) -> int:
         row = self._index.get((scan, vp))
         if row is None:
             raise MissingFeatureError(f"{self.source}: no features for scan {scan} viewpoint {vp}")
-        return self._row(row)
+        return row
 
     def _row(self, row: int) -> np.ndarray:
         if self._array.dtype == np.float32:
