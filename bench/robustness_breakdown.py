@@ -14,14 +14,13 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from crossmap_ros.model.shipped import default_checkpoint
 from crossmap_ros.train.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.instructions import ROOM_WORDS
-from crossmap_ros.world.r2r import Episode
-from crossmap_ros.world.spoken import HELD_OUT, REWRITES, synonyms
+from crossmap_ros.world.robustness import rewritten_episodes
+from crossmap_ros.world.spoken import HELD_OUT
 from crossmap_ros.world.world import World
 
 STOP_PHRASES = frozenset({"stop", "wait", "halt", "come to a stop"})
@@ -30,13 +29,6 @@ PARTS = {
     "stop phrases": STOP_PHRASES,
     "verbs": frozenset(HELD_OUT.words) - STOP_PHRASES,
 }
-
-
-def rewritten(episodes: list[Episode], only: frozenset[str] | None, seed: int = 0) -> list[Episode]:
-    """Copies whose instructions had the `only` template phrases (all, for None) replaced."""
-    rng = np.random.default_rng([seed, REWRITES.index("synonyms")])
-    return [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
-                    [synonyms(text, HELD_OUT, rng, only=only) for text in ep.instructions]) for ep in episodes]
 
 
 def main() -> int:
@@ -51,8 +43,9 @@ def main() -> int:
     world = World.load(args.world)
     episodes = world.split(args.split)
     scorer = NavigatorScorer(world, checkpoint)
-    copies = {"original": episodes, **{f"{part} only": rewritten(episodes, only) for part, only in PARTS.items()},
-              "all (the synonyms copy)": rewritten(episodes, None)}
+    copies = {"original": episodes,
+              **{f"{part} only": rewritten_episodes(episodes, "synonyms", only=only) for part, only in PARTS.items()},
+              "all (the synonyms copy)": rewritten_episodes(episodes, "synonyms")}
     rows = {}
     for name, eps in copies.items():
         changed = sum(a != b for ep, orig in zip(eps, episodes) for a, b in zip(ep.instructions, orig.instructions))

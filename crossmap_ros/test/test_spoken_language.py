@@ -72,6 +72,7 @@ def test_synonyms_can_replace_one_kind_of_word_only() -> None:
     out = synonyms(TEXT, HELD_OUT, np.random.default_rng(1), only=rooms)
     assert out != TEXT and out.startswith("Walk out of the") and "make a left turn" in out.lower()
     assert synonyms(TEXT, HELD_OUT, np.random.default_rng(1), only=set()) == TEXT
+    assert rewrite("synonyms", TEXT, HELD_OUT, np.random.default_rng(1), only=rooms) == out
 
 
 def test_every_replacement_is_absent_from_the_templates(template_text: str) -> None:

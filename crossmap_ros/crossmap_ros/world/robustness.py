@@ -13,6 +13,7 @@ With --checkpoint the command also scores the original split and every copy
 
 from __future__ import annotations
 
+from collections.abc import Container
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +38,12 @@ def linked_world(world: Path, out: Path) -> Path:
 
 
 def rewritten_episodes(episodes: list[Episode], kind: str, vocabulary: Vocabulary = HELD_OUT,
-                       seed: int = 0) -> list[Episode]:
-    """Copies of `episodes` whose every instruction went through rewrite `kind` (deterministic)."""
+                       seed: int = 0, only: Container[str] | None = None) -> list[Episode]:
+    """Copies of `episodes` whose every instruction went through rewrite `kind` (deterministic);
+    `only` limits the synonym swaps to those template phrases (bench/robustness_breakdown.py)."""
     rng = np.random.default_rng([seed, REWRITES.index(kind)])
     return [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
-                    [rewrite(kind, text, vocabulary, rng) for text in ep.instructions]) for ep in episodes]
+                    [rewrite(kind, text, vocabulary, rng, only) for text in ep.instructions]) for ep in episodes]
 
 
 def write_robustness_world(world: Path, out: Path, split: str = "val_unseen", seed: int = 0) -> dict[str, Path]:

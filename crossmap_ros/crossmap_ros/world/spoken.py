@@ -134,22 +134,24 @@ def synonyms(text: str, vocabulary: Vocabulary, rng: np.random.Generator, rate: 
     return vocabulary.pattern.sub(swap, text)
 
 
-def spoken(text: str, vocabulary: Vocabulary, rng: np.random.Generator) -> str:
+def spoken(text: str, vocabulary: Vocabulary, rng: np.random.Generator,
+           only: Container[str] | None = None) -> str:
     """All three at once: synonyms, then the polite wrapper, then speech-recogniser output."""
-    return asr(polite(synonyms(text, vocabulary, rng), vocabulary, rng))
+    return asr(polite(synonyms(text, vocabulary, rng, only=only), vocabulary, rng))
 
 
 REWRITES = ("asr", "polite", "synonyms", "spoken")
 
 
-def rewrite(kind: str, text: str, vocabulary: Vocabulary, rng: np.random.Generator) -> str:
-    """One named rewrite of `text` (see REWRITES)."""
+def rewrite(kind: str, text: str, vocabulary: Vocabulary, rng: np.random.Generator,
+            only: Container[str] | None = None) -> str:
+    """One named rewrite of `text` (see REWRITES); `only` limits the synonym swaps (`synonyms`)."""
     if kind == "asr":
         return asr(text)
     if kind == "polite":
         return polite(text, vocabulary, rng)
     if kind == "synonyms":
-        return synonyms(text, vocabulary, rng)
+        return synonyms(text, vocabulary, rng, only=only)
     if kind == "spoken":
-        return spoken(text, vocabulary, rng)
+        return spoken(text, vocabulary, rng, only=only)
     raise ValueError(f"unknown rewrite {kind!r}; choose from {REWRITES}")
