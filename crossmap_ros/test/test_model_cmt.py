@@ -66,10 +66,13 @@ def test_shapes_and_candidate_masks() -> None:
     assert probs.argmax(-1).lt(1 + batch.cand_mask[valid].sum(-1)).all()
 
 
-@pytest.mark.parametrize("word_attention", [False, True])
-def test_padding_does_not_change_valid_steps(word_attention: bool) -> None:
+DECODERS = [{}, {"word_attention": True}, {"word_attention": True, "word_attention_layer": 1}]
+
+
+@pytest.mark.parametrize("decoder", DECODERS)
+def test_padding_does_not_change_valid_steps(decoder: dict) -> None:
     """Episode 1 (length 3) alone must give the same outputs as inside the padded batch."""
-    model = CrossMapTransformer(tiny_config(word_attention=word_attention)).eval()
+    model = CrossMapTransformer(tiny_config(**decoder)).eval()
     batch, _ = random_batch()
     full = model(batch).logits[1, :3]
     one = NavBatch(
@@ -79,9 +82,9 @@ def test_padding_does_not_change_valid_steps(word_attention: bool) -> None:
     torch.testing.assert_close(model(one).logits[0], full, atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("word_attention", [False, True])
-def test_step_by_step_equals_teacher_forced(word_attention: bool) -> None:
-    model = CrossMapTransformer(tiny_config(word_attention=word_attention)).eval()
+@pytest.mark.parametrize("decoder", DECODERS)
+def test_step_by_step_equals_teacher_forced(decoder: dict) -> None:
+    model = CrossMapTransformer(tiny_config(**decoder)).eval()
     batch, _ = random_batch(seed=3)
     with torch.no_grad():
         full = model(batch)
@@ -143,8 +146,35 @@ def test_word_attention_is_an_option_that_trains() -> None:
     torch.nn.functional.cross_entropy(logits.flatten(0, 1), targets.flatten(), ignore_index=-100).backward()
     grads = [p.grad for p in model.word_attention.parameters()]
     assert all(g is not None for g in grads) and sum(float(g.abs().sum()) for g in grads) > 0
-    old = {k: v for k, v in tiny_config().to_dict().items() if k != "word_attention"}
+    old = {k: v for k, v in tiny_config().to_dict().items() if not k.startswith("word_attention")}
     assert CMTConfig.from_dict(old).word_attention is False
+    assert CMTConfig.from_dict(old).word_attention_layer == 2
+
+
+def test_word_attention_layer_1_lets_later_steps_see_what_earlier_ones_read() -> None:
+    """Perturb only step 0's word read: at layer 1 (before the second causal layer) step 1's
+    logits change, as its self-attention sees step 0; at layer 2 (after it) they do not."""
+    batch, _ = random_batch(seed=7)
+    changed = {}
+    for layer in (1, 2):
+        model = CrossMapTransformer(tiny_config(word_attention=True, word_attention_layer=layer)).eval()
+        with torch.no_grad():
+            before = model(batch).logits
+            original = model.word_attention.cross_from
+
+            def perturbed(y, *rest):
+                out = original(y, *rest)
+                noise = torch.randn(out[:, :1].shape, generator=torch.Generator().manual_seed(1))
+                return torch.cat([out[:, :1] + noise, out[:, 1:]], dim=1)
+
+            model.word_attention.cross_from = perturbed
+            after = model(batch).logits
+        valid = batch.step_mask[:, 1]
+        assert not torch.allclose(after[:, 0], before[:, 0])
+        changed[layer] = not torch.allclose(after[valid, 1], before[valid, 1], atol=1e-6)
+    assert changed == {1: True, 2: False}
+    with pytest.raises(ValueError, match="word_attention_layer must be 1 or 2"):
+        tiny_config(word_attention=True, word_attention_layer=3)
 
 
 def test_step_beyond_max_actions_raises() -> None:

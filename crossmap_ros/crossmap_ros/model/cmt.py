@@ -43,7 +43,8 @@ the Seq2Seq baseline, which has the same interface otherwise); public `action_fe
 an action-token sequence alone, what the speaker reads), which the speaker used to rebuild from
 the decoder's private parts; its `trainable` switch (DBT's mutual training); `sample_path_mask`
 no longer forces one mask per episode; the `word_attention` option (the decoder also attends
-to the word states; off by default, so the paper's model and old checkpoints are unchanged).
+to the word states; off by default, so the paper's model and old checkpoints are unchanged) and
+its `word_attention_layer` (where in the decoder; old checkpoints keep the second layer).
 """
 
 from __future__ import annotations
@@ -245,10 +246,11 @@ class CrossMapTransformer(nn.Module):
         valid = F.pad(cand_mask.bool(), (1, 0), value=True)  # STOP is always valid
         return logits.masked_fill(~valid, float("-inf"))
 
-    def _attend_words(self, y: torch.Tensor, text: TextMemory) -> torch.Tensor:
-        """y (B, T, D) after the second action layer, cross-attending to the instruction's
-        layer-1 word states when config.word_attention (unchanged otherwise)."""
-        if self.word_attention is None:
+    def _attend_words(self, y: torch.Tensor, text: TextMemory, layer: int) -> torch.Tensor:
+        """y (B, T, D) after action-decoder layer `layer` (1: the fuse, 2: the second causal
+        layer), cross-attending to the instruction's layer-1 word states when config.word_attention
+        places it there (unchanged otherwise)."""
+        if self.word_attention is None or layer != self.config.word_attention_layer:
             return y
         assert text.word_memory is not None
         return self.word_attention.cross_from(
@@ -313,10 +315,9 @@ class CrossMapTransformer(nn.Module):
         context = context.index_copy(0, bi * t + ti, valid_context).view(b, t, -1)
 
         o_a = self._first_action_layer(actions, mask_actions)
-        y, _ = self.action_layer2(
-            self.fuse(torch.cat([o_a, context], dim=-1)), mask=causal_mask(t, views.device)
-        )
-        h_a = self.action_ln(self._attend_words(y, text))
+        fused = self._attend_words(self.fuse(torch.cat([o_a, context], dim=-1)), text, 1)
+        y, _ = self.action_layer2(fused, mask=causal_mask(t, views.device))
+        h_a = self.action_ln(self._attend_words(y, text, 2))
         logits = self._score(h_a, cand_feats, batch.cand_angles, batch.cand_mask)
         mask_logits = None
         if mask_actions is not None:  # position m scores the options of step m-1
@@ -374,8 +375,8 @@ class CrossMapTransformer(nn.Module):
         h_l, h_v = self._encode_step(text, views, view_angles)
         x = self._action_tokens(action_input.unsqueeze(1), t, None)
         o_a, kv1 = self.action_layer1(x, past=None if cache is None else cache.layers[0])
-        y = self.fuse(torch.cat([o_a[:, 0], h_l, h_v], dim=-1)).unsqueeze(1)
+        y = self._attend_words(self.fuse(torch.cat([o_a[:, 0], h_l, h_v], dim=-1)).unsqueeze(1), text, 1)
         y, kv2 = self.action_layer2(y, past=None if cache is None else cache.layers[1])
-        y = self._attend_words(y, text)
+        y = self._attend_words(y, text, 2)
         logits = self._score(self.action_ln(y[:, 0]), cand_feats, cand_angles, cand_mask)
         return logits, o_a[:, 0], ActionCache([kv1, kv2])

@@ -83,6 +83,11 @@ class CMTConfig(_JsonConfig):
     """The action decoder also cross-attends to the instruction's word states after each step's
     self-attention (an option of issue 13, off in every preset): in the paper it reads only one
     [CLS] summary per step, which nothing ties to progress through the instruction."""
+    word_attention_layer: int = 2
+    """Where that cross-attention sits: 2, after the second causal layer (the first variant
+    measured: a step cannot see what earlier steps read); 1, between the fuse and the second
+    causal layer, so each step's self-attention sees the words every earlier step attended to,
+    as a recurrent decoder carries its attention forward."""
 
     def __post_init__(self) -> None:
         _check_heads("CMTConfig", self.hidden, self.heads)
@@ -90,6 +95,8 @@ class CMTConfig(_JsonConfig):
             raise ValueError("CMTConfig: view_dim, layers and max_actions must be positive")
         if not 0.0 <= self.dropout < 1.0 or not 0.0 <= self.env_dropout < 1.0:
             raise ValueError("CMTConfig: dropout rates must lie in [0, 1)")
+        if self.word_attention_layer not in (1, 2):
+            raise ValueError(f"CMTConfig: word_attention_layer must be 1 or 2, not {self.word_attention_layer}")
         _check_words("CMTConfig", self)
 
     @classmethod
