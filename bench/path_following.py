@@ -43,17 +43,19 @@ def main() -> int:
     steps = range(1, args.steps + 1)
     lengths = sorted({k for row in rows.values() for k in row.moves_by_reference_length})
     print(f"world {args.world}, split {args.split}")
-    print("| run | instructions | " + " | ".join(OUTCOMES) + " | "
-          + " | ".join(f"step {j} acc" for j in steps) + " | "
-          + " | ".join(f"moves (ref {k})" for k in lengths) + " | length slope |")
-    print("|---" * (3 + len(OUTCOMES) + len(steps) + len(lengths)) + "|")
+    header = (["run", "instructions", *OUTCOMES] + [f"step {j} acc" for j in steps]
+              + [f"stop before move {j}" for j in steps] + [f"moves (ref {k})" for k in lengths]
+              + ["mean moves", "length slope", "length corr"])
+    print("| " + " | ".join(header) + " |")
+    print("|---" * len(header) + "|")
     for name, row in rows.items():
         cells = [name, str(row.instructions)]
         cells += [f"{row.outcomes[o] / row.instructions:.3f}" for o in OUTCOMES]
         cells += [f"{row.step_accuracy[j]:.2f}" if j in row.step_accuracy else "-" for j in steps]
+        cells += [str(row.stopped_on_path.get(j, "-")) for j in steps]
         cells += [f"{row.moves_by_reference_length[k]:.2f}" if k in row.moves_by_reference_length else "-"
                   for k in lengths]
-        cells.append(f"{row.length_slope:.2f}")
+        cells += [f"{row.mean_moves:.2f}", f"{row.length_slope:.2f}", f"{row.length_correlation:.2f}"]
         print("| " + " | ".join(cells) + " |")
     return 0
 

@@ -38,8 +38,11 @@ def test_summary_counts_steps_and_lengths() -> None:
     assert summary.prefix_agreement == {1: 1.0, 2: 2 / 3, 3: 0.0, 4: 0.0}
     # move 2: made by paths 1 and 3 of the three on the path; move 3: path 3 was on it and left.
     assert summary.step_accuracy == {1: 1.0, 2: 2 / 3, 3: 0.0}
+    assert summary.stopped_on_path == {1: 0, 2: 1, 3: 0, 4: 0}
     assert summary.moves_by_reference_length == {2: 2.0, 3: 1.0, 4: 4.0}
+    assert math.isclose(summary.mean_moves, 7 / 3)
     assert math.isclose(summary.length_slope, 1.0)
+    assert math.isclose(summary.length_correlation, 0.6546536707, rel_tol=1e-6)
 
 
 def test_length_slope_is_one_for_a_perfect_follower_and_zero_for_a_fixed_length() -> None:
@@ -47,7 +50,8 @@ def test_length_slope_is_one_for_a_perfect_follower_and_zero_for_a_fixed_length(
     by_instr = index_instructions(episodes)
     perfect = path_following({f"{e.path_id}_0": e.path for e in episodes}, by_instr)
     fixed = path_following({"1_0": list("abx"), "2_0": list("abx"), "3_0": list("abx")}, by_instr)
-    assert math.isclose(perfect.length_slope, 1.0) and math.isclose(fixed.length_slope, 0.0, abs_tol=1e-9)
+    assert math.isclose(perfect.length_slope, 1.0) and math.isclose(perfect.length_correlation, 1.0)
+    assert math.isclose(fixed.length_slope, 0.0, abs_tol=1e-9) and math.isnan(fixed.length_correlation)
 
 
 def test_unknown_instruction_and_empty_input_are_named() -> None:

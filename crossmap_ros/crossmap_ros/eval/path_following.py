@@ -12,7 +12,10 @@ departure, and how that departure happened:
 
 `moves_by_reference_length` and `length_slope` (least squares of the agent's moves on the
 reference's) show whether route length follows the instruction: 1 is a perfect follower, 0 an agent
-whose length ignores the instruction. Turns in place (repeated viewpoints) are not moves.
+whose length ignores the instruction. `length_correlation` (Pearson) separates the two ways a slope
+is low: routes that do not vary with the reference, or routes that vary at random. `stopped_on_path`
+counts, per reference move j, the agents that were on the path and stopped there although the
+reference goes on (what `stop_early` is made of). Turns in place (repeated viewpoints) are not moves.
 """
 
 from __future__ import annotations
@@ -65,8 +68,12 @@ class PathFollowing:
     """j -> share of instructions whose reference has >= j moves and whose agent made the first j."""
     step_accuracy: dict[int, float]
     """j -> share that made reference move j, of those that made moves 1..j-1 (references >= j)."""
+    stopped_on_path: dict[int, int]
+    """j -> agents that made moves 1..j-1 and stopped instead of making move j."""
     moves_by_reference_length: dict[int, float]
+    mean_moves: float
     length_slope: float
+    length_correlation: float
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -86,6 +93,7 @@ def path_following(trajectories: Mapping[str, Sequence[str]],
     eligible: Counter[int] = Counter()  # j -> instructions whose reference has >= j moves
     on_path: Counter[int] = Counter()  # j -> of those, the ones that made moves 1..j-1
     reached: Counter[int] = Counter()  # j -> of those, the ones that made moves 1..j
+    stopped: Counter[int] = Counter()
     lengths: dict[int, list[int]] = defaultdict(list)
     for instr_id, trajectory in trajectories.items():
         episode = by_instr.get(instr_id)
@@ -98,14 +106,19 @@ def path_following(trajectories: Mapping[str, Sequence[str]],
             eligible[j] += 1
             on_path[j] += k >= j - 1
             reached[j] += k >= j
+        if k < len(reference) - 1 and len(nodes) == k + 1:
+            stopped[k + 1] += 1
         lengths[len(reference) - 1].append(len(nodes) - 1)
     prefix = {j: reached[j] / eligible[j] for j in sorted(eligible)}
     step = {j: reached[j] / on_path[j] for j in sorted(eligible) if on_path[j]}
     ref = np.concatenate([np.full(len(v), k) for k, v in lengths.items()])
     agent = np.concatenate([np.asarray(v) for v in lengths.values()])
-    slope = float(np.polyfit(ref, agent, 1)[0]) if len(set(ref.tolist())) > 1 else float("nan")
+    varied = len(set(ref.tolist())) > 1
+    slope = float(np.polyfit(ref, agent, 1)[0]) if varied else float("nan")
+    correlation = float(np.corrcoef(ref, agent)[0, 1]) if varied and agent.std() > 0 else float("nan")
     return PathFollowing(
         len(trajectories), dict(outcomes), prefix, step,
-        {k: float(np.mean(v)) for k, v in sorted(lengths.items())}, slope,
+        {j: stopped[j] for j in sorted(eligible)},
+        {k: float(np.mean(v)) for k, v in sorted(lengths.items())}, float(agent.mean()), slope, correlation,
     )
 
