@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import pytest
+
 from crossmap_ros.train.curves import EVAL_FIELDS, CsvLog
-from crossmap_ros.train.report import curve_at
+from crossmap_ros.train.report import curve_at, mean_rows
 
 
 def _run(tmp_path: Path, name: str, evals: list[tuple[int, float, float]]) -> Path:
@@ -23,3 +26,25 @@ def test_curve_at_takes_the_last_evaluation_before_each_mark(tmp_path: Path) -> 
     run = _run(tmp_path, "r", [(200, 300.0, 0.2), (400, 600.0, 0.4), (600, 900.0, 0.5)])
     assert curve_at(run, [4, 10, 14.9, 15], "minutes") == ["-", "0.400 (u400)", "0.400 (u400)", "0.500 (u600)"]
     assert curve_at(run, [200, 599, 601], "updates") == ["0.200 (u200)", "0.400 (u400)", "-"]
+
+
+def _finished(tmp_path: Path, name: str, seed: int, sr: float, dropout: float = 0.1) -> Path:
+    run = tmp_path / name
+    run.mkdir()
+    metrics = {"SR": sr, "SPL": sr / 2, "NE": 5.0, "OSR": sr + 0.1, "nDTW": 0.5}
+    (run / "results.json").write_text(json.dumps({
+        "model": "cmt", "ablation": "none", "updates": 100,
+        "splits": {"val_seen": metrics, "val_unseen": metrics}}))
+    (run / "run.json").write_text(json.dumps({
+        "train_config": {"seed": seed, "lr": 5e-4}, "model_config": {"dropout": dropout}}))
+    return run
+
+
+def test_mean_over_seeds_and_what_it_refuses(tmp_path: Path) -> None:
+    runs = [_finished(tmp_path, f"s{seed}", seed, sr) for seed, sr in ((0, 0.2), (1, 0.3), (2, 0.4))]
+    table = mean_rows("cmt", runs).splitlines()
+    assert table[2].startswith("| cmt | 3 (0, 1, 2) | val_seen | 0.300 ± 0.100 | 0.150 ± 0.050 | 5.00 ± 0.00 |")
+    with pytest.raises(ValueError, match="repeated seeds"):
+        mean_rows("cmt", [runs[0], _finished(tmp_path, "again", 0, 0.5)])
+    with pytest.raises(ValueError, match="model_config dropout"):
+        mean_rows("cmt", [runs[0], _finished(tmp_path, "other", 3, 0.5, dropout=0.3)])

@@ -3,6 +3,7 @@
   python -m crossmap_ros.train.report artifacts/runs/cmt_small artifacts/runs/seq2seq_small ...
   python -m crossmap_ros.train.report RUNS --at-minutes 10 30 55   # same-time comparison
   python -m crossmap_ros.train.report RUNS --at-updates 500 1000   # same-updates comparison
+  python -m crossmap_ros.train.report SEED_RUNS --mean LABEL        # one recipe, mean ± std over seeds
 
 The `--at-*` tables read each run's periodic evaluation (eval.csv, the fixed subset) and show
 the val_unseen SR of the last evaluation at or before each mark, so runs of different speeds
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -38,6 +40,53 @@ def rows(run: Path) -> list[str]:
             f"{_episodes_per_s(summary):.1f} |"
         )
     return out
+
+
+MEAN_METRICS = ("SR", "SPL", "NE", "OSR", "nDTW")
+
+
+def _run_config(run: Path) -> dict:
+    """run.json's train and model configs; a run folder without it cannot be checked."""
+    path = run / "run.json"
+    if not path.is_file():
+        raise ValueError(f"{run}: no run.json, so its seed and recipe are unknown")
+    return json.loads(path.read_text())
+
+
+def mean_rows(label: str, runs: Sequence[Path]) -> str:
+    """One row per split: mean ± sample std over runs that are seeds of one recipe.
+
+    Refuses runs whose model, ablation, model config or train config (the seed aside) differ, and
+    repeated seeds: their spread would not be a seed spread."""
+    summaries = [json.loads((run / "results.json").read_text()) for run in runs]
+    configs = [_run_config(run) for run in runs]
+    seeds = [c["train_config"]["seed"] for c in configs]
+    if len(set(seeds)) < len(seeds):
+        raise ValueError(f"--mean {label}: repeated seeds {seeds}")
+    for key in ("model", "ablation"):
+        if len({str(s[key]) for s in summaries}) > 1:
+            raise ValueError(f"--mean {label}: the runs differ in {key}")
+    for section in ("model_config", "train_config"):
+        first = {k: v for k, v in configs[0][section].items() if k != "seed"}
+        for run, config in zip(runs[1:], configs[1:]):
+            other = {k: v for k, v in config[section].items() if k != "seed"}
+            differ = sorted(k for k in first.keys() | other.keys() if first.get(k) != other.get(k))
+            if differ:
+                raise ValueError(f"--mean {label}: {run} differs from {runs[0]} in {section} {', '.join(differ)}")
+    splits = list(summaries[0]["splits"])
+    if any(list(s["splits"]) != splits for s in summaries):
+        raise ValueError(f"--mean {label}: the runs were evaluated on different splits")
+    lines = ["| recipe | runs (seeds) | split | " + " | ".join(MEAN_METRICS) + " |",
+             "|---|---|---|" + "---|" * len(MEAN_METRICS)]
+    for split in splits:
+        cells = []
+        for metric in MEAN_METRICS:
+            values = [s["splits"][split][metric] for s in summaries]
+            spread = statistics.stdev(values) if len(values) > 1 else float("nan")
+            digits = 2 if metric == "NE" else 3
+            cells.append(f"{statistics.mean(values):.{digits}f} ± {spread:.{digits}f}")
+        lines.append(f"| {label} | {len(runs)} ({', '.join(map(str, seeds))}) | {split} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def curve_at(run: Path, marks: Sequence[float], key: str, split: str = "val_unseen") -> list[str]:
@@ -72,7 +121,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     marks = parser.add_mutually_exclusive_group()
     marks.add_argument("--at-minutes", type=float, nargs="+", help="val_unseen SR (eval subset) at these training minutes")
     marks.add_argument("--at-updates", type=int, nargs="+", help="val_unseen SR (eval subset) at these updates")
+    marks.add_argument("--mean", metavar="LABEL", help="the runs are seeds of one recipe: mean ± std per split")
     args = parser.parse_args(argv)
+    if args.mean:
+        try:
+            print(mean_rows(args.mean, args.runs))
+        except ValueError as error:
+            parser.error(str(error))
+        return 0
     if args.at_minutes or args.at_updates:
         print(curve_table(args.runs, args.at_minutes or args.at_updates, "minutes" if args.at_minutes else "updates"))
         return 0
