@@ -43,6 +43,9 @@ def test_summary_counts_steps_and_lengths() -> None:
     assert math.isclose(summary.mean_moves, 7 / 3)
     assert math.isclose(summary.length_slope, 1.0)
     assert math.isclose(summary.length_correlation, 0.6546536707, rel_tol=1e-6)
+    as_json = summary.to_json()  # --json carries every column the table prints
+    assert as_json["stopped_on_path"] == summary.stopped_on_path and as_json["mean_moves"] == summary.mean_moves
+    assert as_json["length_correlation"] == summary.length_correlation
 
 
 def test_length_slope_is_one_for_a_perfect_follower_and_zero_for_a_fixed_length() -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from collections import Counter, defaultdict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -52,7 +52,11 @@ def followed_moves(reference: Sequence[str], nodes: Sequence[str]) -> int:
 def outcome(reference: Sequence[str], trajectory: Sequence[str]) -> str:
     """One of OUTCOMES for an agent's trajectory against the reference path."""
     nodes = moves(trajectory)
-    k = followed_moves(reference, nodes)
+    return _outcome(reference, nodes, followed_moves(reference, nodes))
+
+
+def _outcome(reference: Sequence[str], nodes: Sequence[str], k: int) -> str:
+    """outcome() from the agent's moves and the count of reference moves it followed."""
     if k == len(reference) - 1:
         return "exact" if len(nodes) == len(reference) else "overshoot"
     return "stop_early" if len(nodes) == k + 1 else "wrong_move"
@@ -76,12 +80,7 @@ class PathFollowing:
     length_correlation: float
 
     def to_json(self) -> dict[str, object]:
-        return {
-            "instructions": self.instructions, "outcomes": self.outcomes,
-            "prefix_agreement": self.prefix_agreement, "step_accuracy": self.step_accuracy,
-            "moves_by_reference_length": self.moves_by_reference_length,
-            "length_slope": self.length_slope,
-        }
+        return asdict(self)
 
 
 def path_following(trajectories: Mapping[str, Sequence[str]],
@@ -101,7 +100,7 @@ def path_following(trajectories: Mapping[str, Sequence[str]],
             raise TrajectoryError(f"{instr_id}: unknown instr_id for this split")
         reference, nodes = episode.path, moves(trajectory)
         k = followed_moves(reference, nodes)
-        outcomes[outcome(reference, trajectory)] += 1
+        outcomes[_outcome(reference, nodes, k)] += 1
         for j in range(1, len(reference)):
             eligible[j] += 1
             on_path[j] += k >= j - 1
