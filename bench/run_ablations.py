@@ -11,10 +11,13 @@ not the preset's; log in run.log there, the command and the git commit of each l
 command.txt), never while two training processes (anyone's `crossmap train`) are running on the
 machine, and skips finished runs, so running it again continues where it stopped. With --deadline
 (UTC HH:MM) a run gets only the minutes left (it checkpoints and stops; rerun later to finish it).
-`aggregate` turns every results.json (the older <variant>_s<seed>/ folders too: fraction 1, the
-preset's lambda) into mean and std tables per fraction, a lambda table and a plot of val_unseen SR
-against the fraction; a hand-written discussion below the DISCUSSION marker of the existing
-document is kept.
+`aggregate` first copies each finished run's record files (results.json, run.json, the CSVs,
+command.txt: a few KB) to docs/dbt_runs/<run>/, which is kept in git, so the tables survive a
+machine whose artifacts/ is gone. It turns every record there (the older <variant>_s<seed>/
+folders too: fraction 1, the preset's lambda) into mean and std tables per fraction, a lambda
+table and a plot of val_unseen SR against the fraction; a hand-written discussion below the
+DISCUSSION marker of the existing document is kept. `--variants ... dbt_frozen` adds full DBT with
+`--frozen-o-a` to a sweep.
 """
 
 from __future__ import annotations
@@ -38,8 +41,15 @@ from crossmap_ros.train.dbt.config import DBT_PRESETS
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANTS = ("type1", "type2", "bt", "dbt")
+"""The paper's four ablations: what a sweep runs unless --variants says otherwise."""
+FROZEN = "dbt_frozen"
+"""Full DBT with `--frozen-o-a` (the speaker's loss never reaches the CMT): issue 12 asks for both."""
+ALL_VARIANTS = (*VARIANTS, FROZEN)
 NAMES = {"type1": "CMT-type1 (no DBT, no path masking)", "type2": "CMT-type2 (no DBT)",
-         "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)"}
+         "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)",
+         FROZEN: "DBT, o_a frozen (no mutual training)"}
+RECORD_FILES = ("results.json", "run.json", "epochs.csv", "train.csv", "command.txt")
+"""What `aggregate` reads of a run (a few KB, no checkpoints): copied to --records, kept in git."""
 SPLITS = ("val_seen", "val_unseen")
 NAV_METRICS = ("SR", "SPL", "NE", "OSR")
 TEXT_METRICS = (("BLEU-4", "BLEU-4", 100), ("CIDEr", "CIDEr", 1), ("ROUGE-L", "ROUGE-L", 100),
@@ -127,13 +137,16 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     """The `crossmap train` command of one run (without the per-launch --max-minutes), into its
     sweep folder unless `out` says otherwise."""
     crossmap = shutil.which("crossmap") or str(Path(os.path.abspath(sys.executable)).with_name("crossmap"))
-    cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", key.variant,
+    variant = "dbt" if key.variant == FROZEN else key.variant
+    cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", variant,
            "--seed", str(key.seed), "--world", str(args.world),
            "--out", str(out or args.out / key.name(DBT_PRESETS[args.config].lam)), "--resume", "--no-progress"]
     if key.fraction != 1.0:
         cmd += ["--human-fraction", f"{key.fraction:g}"]
     if key.lam != DBT_PRESETS[args.config].lam:
         cmd += ["--lam", f"{key.lam:g}"]
+    if key.variant == FROZEN:
+        cmd.append("--frozen-o-a")
     return cmd
 
 
@@ -222,16 +235,33 @@ def _commits_of(run_dir: Path) -> list[str]:
     return [line[len(COMMIT_LINE):].split()[0] for line in lines if line.startswith(COMMIT_LINE)]
 
 
+def archive(args: argparse.Namespace) -> list[Path]:
+    """Copy the record files of every finished run under --out to --records/<run>/, so that the
+    tables outlive the machine's artifacts/ (checkpoints stay there)."""
+    copied = []
+    for path in sorted(args.out.glob("*_s*/results.json")):
+        target = args.records / path.parent.name
+        target.mkdir(parents=True, exist_ok=True)
+        for name in RECORD_FILES:
+            if (path.parent / name).is_file():
+                shutil.copy2(path.parent / name, target / name)  # keeps the mtime old runs are dated by
+        copied.append(target)
+    return copied
+
+
+def _variant_of(result: dict, config: dict) -> str:
+    return FROZEN if result["variant"] == "dbt" and config.get("mutual", True) is False else result["variant"]
+
+
 def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
-    """Every finished run under --out, one per key, and the folders a newer-named run of the same
-    key supersedes (the <variant>_s<seed>/ folders of before the fraction sweep)."""
-    out = args.out
+    """Every finished run under --records, one per key, and the folders a newer-named run of the
+    same key supersedes (the <variant>_s<seed>/ folders of before the fraction sweep)."""
     found: dict[RunKey, Run] = {}
     superseded = []
-    for path in sorted(out.glob("*_s*/results.json")):
+    for path in sorted(args.records.glob("*_s*/results.json")):
         result = json.loads(path.read_text())
         config = json.loads((path.parent / "run.json").read_text())["dbt_config"]
-        key = RunKey(float(config.get("human_fraction", 1.0)), result["variant"], float(config["lam"]),
+        key = RunKey(float(config.get("human_fraction", 1.0)), _variant_of(result, config), float(config["lam"]),
                      int(result["seed"]))
         command = (_command_of(path.parent) if (path.parent / "command.txt").is_file()
                    else shlex.join(_shown(t) for t in train_command(key, args, path.parent)))
@@ -264,7 +294,7 @@ def _nav_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| variant | seeds | " + " | ".join(f"{s} {m}" for s in SPLITS for m in NAV_METRICS)
             + " | minutes | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(NAV_METRICS))]
-    for v in VARIANTS:
+    for v in ALL_VARIANTS:
         rows = _select(runs, variant=v, lam=lam)
         if not rows:
             continue
@@ -279,7 +309,8 @@ def _text_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| speaker | seeds | speaker updates | "
             + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(TEXT_METRICS))]
-    for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), ("bt", "separate speaker (raw path, GT only)")):
+    for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), (FROZEN, "CMS on a frozen o_a (DBT, no mutual training)"),
+                    ("bt", "separate speaker (raw path, GT only)")):
         rows = _select(runs, variant=v, lam=lam)
         if not rows:
             continue
@@ -313,12 +344,13 @@ def _speaker_alone_table(run_dirs: list[Path]) -> list[str]:
 
 
 def _epoch_table(runs: list[Run]) -> list[str]:
-    lines = ["| fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
+    lines = ["| o_a | fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
-             "|" + "---|" * 12]
-    for r in _select(runs, variant="dbt"):
+             "|" + "---|" * 13]
+    for r in [*_select(runs, variant="dbt"), *_select(runs, variant=FROZEN)]:
         for e in r.epochs:
-            lines.append(f"| {r.key.fraction:g} | {r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
+            lines.append(f"| {'frozen' if r.key.variant == FROZEN else 'mutual'} | {r.key.fraction:g} | "
+                         f"{r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
                          f"{e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
                          f"{e['aug_labeled'] or '-'} | {e['cms_val_seen_SPICE']} | {e['cms_val_unseen_SPICE']} | "
                          f"{'yes' if e['aug_enabled_next'] == '1' else 'no'} | {e['cmt_val_seen_SR']} | "
@@ -353,7 +385,8 @@ def _ordering(runs: list[Run], lam: float) -> list[str]:
         return [r.sr() for r in _select(runs, variant=v, lam=lam)]
 
     lines = []
-    for a, b in (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt")):
+    for a, b in (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt"), (FROZEN, "type2"),
+                 (FROZEN, "dbt")):
         if sr(a) and sr(b):
             diff = statistics.fmean(sr(a)) - statistics.fmean(sr(b))
             holds = "holds" if diff > 0 else "does not hold"
@@ -370,7 +403,7 @@ def plot_sr_vs_fraction(runs: list[Run], lam: float, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for v in VARIANTS:
+    for v in ALL_VARIANTS:
         fractions = sorted({r.key.fraction for r in _select(runs, variant=v, lam=lam)})
         if not fractions:
             continue
@@ -462,6 +495,7 @@ def how_to(runs: list[Run]) -> list[str]:
 
 
 def aggregate(args: argparse.Namespace) -> int:
+    archive(args)
     runs, superseded = load_runs(args)
     default = DBT_PRESETS[args.config].lam
     first = next((r for r in runs if r.key.lam == default), runs[0] if runs else None)
@@ -474,7 +508,8 @@ def aggregate(args: argparse.Namespace) -> int:
         "",
         *provenance(runs, superseded),
         "",
-        f"Generated by `bench/run_ablations.py aggregate` from {_shown(str(args.out))}/*/results.json. "
+        f"Generated by `bench/run_ablations.py aggregate` from {_shown(str(args.records))}/*/results.json "
+        f"(the record files of the runs in {_shown(str(args.out))}/, kept in git). "
         "Each table row names the command that reproduces it (from the run folders' command.txt; "
         "`$S` runs over the row's seeds).",
         "",
@@ -555,7 +590,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="lambdas for the dbt variant besides the preset's (e.g. 0 20 40)")
     parser.add_argument("--lam-fractions", type=float, nargs="+",
                         help="fractions at which the --lams runs train (default: every --fractions)")
-    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
+                        help=f"default: the paper's four; {FROZEN} is dbt with --frozen-o-a")
+    parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
+                        help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")
     parser.add_argument("--deadline", help="UTC HH:MM: runs get only the minutes left")
     parser.add_argument("--speaker-runs", type=Path, nargs="*", default=[],

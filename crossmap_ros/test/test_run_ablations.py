@@ -25,23 +25,24 @@ EPOCH_FIELDS = ("epoch", "update", "gt_generated", "gt_passed", "gt_spice_mean",
 
 
 def _sr(variant: str, fraction: float, lam: float, seed: int) -> float:
-    return round(0.1 * ablations.VARIANTS.index(variant) + 0.2 * fraction + 0.001 * lam + 0.01 * seed, 4)
+    return round(0.1 * ablations.ALL_VARIANTS.index(variant) + 0.2 * fraction + 0.001 * lam + 0.01 * seed, 4)
 
 
 def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, lam: float = 20.0,
                passed: int = 5) -> None:
     """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
     folder.mkdir(parents=True)
-    config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24}
+    config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24,
+              "mutual": variant != ablations.FROZEN}
     if fraction is not None:
         config["human_fraction"] = fraction
     (folder / "run.json").write_text(json.dumps({"dbt_config": config, "cmt_config": {"hidden": 128}}))
     sr = _sr(variant, fraction or 1.0, lam, seed)
     nav = {s: {"SR": sr, "SPL": sr / 2, "NE": 7.0, "OSR": 0.5} for s in ablations.SPLITS}
     text = {s: {"BLEU-4": 0.2, "CIDEr": 0.1, "ROUGE-L": 0.4, "SPICE_approx_100": 20.0} for s in ablations.SPLITS}
-    result = {"variant": variant, "seed": seed, "updates": 330, "train_seconds": 600.0, "speaker_seconds": 60.0,
-              "speaker_updates": 330 if variant in ("bt", "dbt") else 0, "navigation": nav,
-              "speaker": text if variant in ("bt", "dbt") else {},
+    result = {"variant": "dbt" if variant == ablations.FROZEN else variant, "seed": seed, "updates": 330, "train_seconds": 600.0, "speaker_seconds": 60.0,
+              "speaker_updates": 330 if variant != "type1" and variant != "type2" else 0, "navigation": nav,
+              "speaker": text if variant not in ("type1", "type2") else {},
               "human_data": {"fraction": fraction or 1.0, "kept_paths": 10, "kept_instructions": 30,
                              "train_paths": 100, "train_instructions": 300, "unlabeled_paths": 90}}
     (folder / "results.json").write_text(json.dumps(result))
@@ -55,8 +56,8 @@ def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, la
 
 
 def _args(tmp_path: Path, *extra: str) -> object:
-    return ablations.parse_args(["aggregate", "--out", str(tmp_path / "ablations"), "--doc",
-                                 str(tmp_path / "docs" / "RESULTS_DBT.md"), *extra])
+    return ablations.parse_args(["aggregate", "--out", str(tmp_path / "ablations"), "--records",
+                                 str(tmp_path / "records"), "--doc", str(tmp_path / "docs" / "RESULTS_DBT.md"), *extra])
 
 
 def _sweep(tmp_path: Path, args: object) -> None:
@@ -142,8 +143,9 @@ def test_legacy_folders_aggregate_and_old_code_is_flagged(tmp_path: Path) -> Non
     _write_run(root / "dbt_s0", "dbt", 0, None)
     for name in ("type1_s5", "dbt_s0"):
         os.utime(root / name / "results.json", (1.6e9, 1.6e9))  # 2020: before the fixes
+    ablations.archive(args)
     runs, superseded = ablations.load_runs(args)
-    assert superseded == [root / "dbt_s0"]
+    assert superseded == [args.records / "dbt_s0"]
     assert sorted(r.folder.name for r in runs if r.key.variant in ("dbt", "type1")) == [
         "dbt_f1_s0", "type1_f1_s0", "type1_s5"]
     speaker = tmp_path / "speaker_raw"  # a `crossmap train --phase speaker` run, launched by hand
@@ -165,3 +167,37 @@ def test_legacy_folders_aggregate_and_old_code_is_flagged(tmp_path: Path) -> Non
     legacy = next(line for line in doc.splitlines() if line.startswith("| CMT-type1"))
     assert "`for S in 0; do " in legacy and "type1_f1_s$S --resume" in legacy
     assert "`for S in 5; do " in legacy and "type1_s$S --resume" in legacy  # what the script launched for it
+
+
+def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> None:
+    """dbt_frozen launches dbt with --frozen-o-a and gets rows of its own (not mixed into dbt's);
+    aggregate keeps each run's record files under --records, and rebuilds the same tables from
+    them alone once the run folders (checkpoints and all) are gone."""
+    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.25", "--variants", "type2", "dbt", "dbt_frozen")
+    _sweep(tmp_path, args)
+    names = [k.name(20.0) for k in ablations.sweep(args)]
+    assert names[:3] == ["type2_f0.25_s0", "dbt_f0.25_s0", "dbt_frozen_f0.25_s0"]
+    cmd = ablations.train_command(ablations.RunKey(0.25, "dbt_frozen", 20.0, 1), args)
+    assert cmd[cmd.index("--variant") + 1] == "dbt" and cmd[-1] == "--frozen-o-a"
+    assert "--frozen-o-a" not in ablations.train_command(ablations.RunKey(0.25, "dbt", 20.0, 1), args)
+    doc_path = tmp_path / "docs" / "RESULTS_DBT.md"
+    ablations.aggregate(args)
+    doc = doc_path.read_text()
+    frozen = [line for line in doc.splitlines() if line.startswith("| DBT, o_a frozen (no mutual training) | 2 |")]
+    mean = statistics.fmean(_sr("dbt_frozen", 0.25, 20.0, s) for s in (0, 1))
+    assert len(frozen) == 1 and f"{mean:.3f} ± " in frozen[0] and "--frozen-o-a" in frozen[0]
+    assert any(line.startswith("| full CMT (DBT) | 2 |") and "--frozen-o-a" not in line for line in doc.splitlines())
+    assert "DBT, o_a frozen (no mutual training) vs CMT-type2 (no DBT): val_unseen SR difference +0.300" in doc
+    assert "| CMS on a frozen o_a (DBT, no mutual training) | 2 |" in doc
+    assert sum(line.startswith("| frozen | 0.25 | 20 |") for line in doc.splitlines()) == 2 * 3  # seeds x epochs
+    assert "| 0.25 | 20 | 2 |" in doc and "| 0.25 | 20 | 4 |" not in doc  # the lambda table: dbt alone
+    records = sorted(p.name for p in (tmp_path / "records").iterdir())
+    assert records == sorted(names)
+    assert {p.name for p in (tmp_path / "records" / "dbt_frozen_f0.25_s1").iterdir()} == {
+        "results.json", "run.json", "epochs.csv", "command.txt"}
+    for folder in (tmp_path / "ablations").iterdir():
+        for f in folder.iterdir():
+            f.unlink()
+        folder.rmdir()
+    ablations.aggregate(args)
+    assert doc_path.read_text() == doc
