@@ -57,6 +57,8 @@ TEXT_METRICS = (("BLEU-4", "BLEU-4", 100), ("CIDEr", "CIDEr", 1), ("ROUGE-L", "R
 MARKER = "<!-- DISCUSSION: text below this line is kept by `run_ablations.py aggregate` -->"
 MAX_TRAINING = 2
 JEMALLOC = "/usr/lib/x86_64-linux-gnu/libjemalloc.so.2"
+PACKAGE = "crossmap_ros/crossmap_ros"
+"""The code a run trains with (its tests, bench/ and docs/ are not part of the recipe)."""
 FIXES_COMMIT = "46020fa"
 """Issue 12's DBT and path-masking fixes: runs of older code do not measure today's recipe."""
 PRE_FIX_NOTE = (
@@ -430,6 +432,15 @@ def _includes_fixes(commit: str) -> bool:
                           capture_output=True).returncode == 0
 
 
+def package_tree(commits: list[str]) -> str | None:
+    """The git tree of the package that every commit shares, or None: commits that differ only in
+    docs, tests or bench/ train the same recipe. A dirty or unknown commit shares nothing."""
+    trees = {subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", "-q", f"{c}^{{commit}}:{PACKAGE}"],
+                            capture_output=True, text=True).stdout.strip() if not c.endswith("+dirty") else ""
+             for c in commits}
+    return trees.pop() if len(trees) == 1 and "" not in trees else None
+
+
 def provenance(runs: list[Run], superseded: list[Path]) -> list[str]:
     """Which code each run trained with (command.txt's `# commit` lines), a note when the runs
     come from different commits, and issue 12's warning when some predate its fixes."""
@@ -444,7 +455,10 @@ def provenance(runs: list[Run], superseded: list[Path]) -> list[str]:
              for c, rs in sorted(by_commit.items(), key=lambda kv: -len(kv[1]))]
     lines = ["Code of the runs (the git commit at each launch, from the run folder's command.txt): "
              + "; ".join(parts) + "."]
-    if len(by_commit) > 1:
+    if len(by_commit) > 1 and package_tree(list(by_commit)) is not None:
+        lines += ["", f"The runs come from {len(by_commit)} commits with the same package code (the same git tree "
+                  f"`{package_tree(list(by_commit))[:12]}` for {PACKAGE}/): one recipe."]
+    elif len(by_commit) > 1:
         lines += ["", "**The runs come from different commits** (a resumed run lists each launch's): "
                   "rows can mix recipes; check `git log --oneline A..B -- crossmap_ros/crossmap_ros/train` "
                   "before comparing them."]

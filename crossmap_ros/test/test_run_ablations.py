@@ -201,3 +201,30 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
         folder.rmdir()
     ablations.aggregate(args)
     assert doc_path.read_text() == doc
+
+
+def _history_pairs() -> tuple[tuple[str, str], tuple[str, str]] | None:
+    """Two commits of this repository with the same package tree and two with different ones."""
+    log = ablations.subprocess.run(["git", "-C", str(ablations.REPO), "log", "--format=%H", "-n", "200"],
+                                   capture_output=True, text=True).stdout.split()
+    trees = [ablations.package_tree([c]) for c in log]
+    same = next(((a, b) for a, b, ta, tb in zip(log, log[1:], trees, trees[1:]) if ta and ta == tb), None)
+    other = next(((a, b) for a, b, ta, tb in zip(log, log[1:], trees, trees[1:]) if ta and tb and ta != tb), None)
+    return (same, other) if same and other else None
+
+
+def test_commits_that_share_the_package_code_are_one_recipe(tmp_path: Path) -> None:
+    pairs = _history_pairs()
+    if pairs is None:
+        pytest.skip("needs a git history with a docs-only commit and a code commit (a shallow clone has none)")
+    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.1", "--variants", "type1")
+    for (first, second), verdict in zip(pairs, ("same package code", "different commits")):
+        _sweep(tmp_path, args)
+        for folder, commit in zip(sorted((tmp_path / "ablations").iterdir()), (first, second)):
+            (folder / "command.txt").write_text(f"crossmap train ...\n# commit {commit} 2026-12-15T12:00Z\n")
+        ablations.aggregate(args)
+        doc = (tmp_path / "docs" / "RESULTS_DBT.md").read_text()
+        assert verdict in doc and ({"same package code", "different commits"} - {verdict}).pop() not in doc
+        assert ablations.package_tree([first, first + "+dirty"]) is None
+        for folder in (tmp_path / "ablations", tmp_path / "records"):
+            ablations.shutil.rmtree(folder)
