@@ -307,6 +307,18 @@ def _nav_table(runs: list[Run], lam: float) -> list[str]:
     return lines
 
 
+def _seed_table(runs: list[Run], lam: float) -> list[str]:
+    """val_unseen SR of each run, a column per seed: what the mean ± std of a row is made of."""
+    seeds = sorted({r.key.seed for r in runs if r.key.lam == lam})
+    lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std |", "|" + "---|" * (2 + len(seeds))]
+    for v in ALL_VARIANTS:
+        rows = {r.key.seed: r.sr() for r in _select(runs, variant=v, lam=lam)}
+        if rows:
+            lines.append(f"| {NAMES[v]} | " + " | ".join(f"{rows[s]:.3f}" if s in rows else "-" for s in seeds)
+                         + f" | {_stat(list(rows.values()), 1.0, 3)} |")
+    return lines
+
+
 def _text_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| speaker | seeds | speaker updates | "
             + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
@@ -550,6 +562,7 @@ def aggregate(args: argparse.Namespace) -> int:
         size = (f" ({human['kept_instructions']} of {human['train_instructions']} human instructions, "
                 f"{human['kept_paths']} paths)" if human else "")
         doc += [f"## Navigation (Table 2), human fraction {fraction:g}{size}", "", *_nav_table(at, default), "",
+                "val_unseen SR per seed (the same 300 instructions for every run):", "", *_seed_table(at, default), "",
                 "Paper orderings, measured:", "", *_ordering(at, default), "",
                 f"## Speaker (Table 3), human fraction {fraction:g}: CMS vs a separately trained speaker", "",
                 "BLEU-4 and ROUGE-L x 100, CIDEr as pycocoevalcap (0..10), SPICE-approx on 0..100.", "",

@@ -191,6 +191,9 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert "| CMS on a frozen o_a (DBT, no mutual training) | 2 |" in doc
     assert sum(line.startswith("| frozen | 0.25 | 20 |") for line in doc.splitlines()) == 2 * 3  # seeds x epochs
     assert "| 0.25 | 20 | 2 |" in doc and "| 0.25 | 20 | 4 |" not in doc  # the lambda table: dbt alone
+    per_seed = next(line for line in doc.splitlines() if line.startswith("| DBT, o_a frozen (no mutual training) | 0."))
+    assert per_seed == (f"| DBT, o_a frozen (no mutual training) | {_sr('dbt_frozen', 0.25, 20.0, 0):.3f} | "
+                        f"{_sr('dbt_frozen', 0.25, 20.0, 1):.3f} | {mean:.3f} ± 0.007 |")
     records = sorted(p.name for p in (tmp_path / "records").iterdir())
     assert records == sorted(names)
     assert {p.name for p in (tmp_path / "records" / "dbt_frozen_f0.25_s1").iterdir()} == {
