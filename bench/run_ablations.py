@@ -16,8 +16,8 @@ command.txt: a few KB) to docs/dbt_runs/<run>/, which is kept in git, so the tab
 machine whose artifacts/ is gone. It turns every record there (the older <variant>_s<seed>/
 folders too: fraction 1, the preset's lambda) into mean and std tables per fraction, a lambda
 table and a plot of val_unseen SR against the fraction; a hand-written discussion below the
-DISCUSSION marker of the existing document is kept. `--variants ... dbt_frozen` adds full DBT with
-`--frozen-o-a` to a sweep.
+DISCUSSION marker of the existing document is kept. `--variants ... dbt_frozen dbt_gt` adds full
+DBT with `--frozen-o-a` and with `--speaker-gt-paths` to a sweep.
 """
 
 from __future__ import annotations
@@ -44,10 +44,14 @@ VARIANTS = ("type1", "type2", "bt", "dbt")
 """The paper's four ablations: what a sweep runs unless --variants says otherwise."""
 FROZEN = "dbt_frozen"
 """Full DBT with `--frozen-o-a` (the speaker's loss never reaches the CMT): issue 12 asks for both."""
-ALL_VARIANTS = (*VARIANTS, FROZEN)
+GT_PATHS = "dbt_gt"
+"""Full DBT with `--speaker-gt-paths` (the CMS keeps learning from reference paths in fine-tuning)."""
+DBT_FLAGS = {FROZEN: "--frozen-o-a", GT_PATHS: "--speaker-gt-paths"}
+"""The sweep's DBT variants beyond the paper's: each is `--variant dbt` plus one flag."""
+ALL_VARIANTS = (*VARIANTS, *DBT_FLAGS)
 NAMES = {"type1": "CMT-type1 (no DBT, no path masking)", "type2": "CMT-type2 (no DBT)",
          "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)",
-         FROZEN: "DBT, o_a frozen (no mutual training)"}
+         FROZEN: "DBT, o_a frozen (no mutual training)", GT_PATHS: "DBT, CMS also on reference paths"}
 RECORD_FILES = ("results.json", "run.json", "epochs.csv", "train.csv", "command.txt")
 """What `aggregate` reads of a run (a few KB, no checkpoints): copied to --records, kept in git."""
 SPLITS = ("val_seen", "val_unseen")
@@ -139,7 +143,7 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     """The `crossmap train` command of one run (without the per-launch --max-minutes), into its
     sweep folder unless `out` says otherwise."""
     crossmap = shutil.which("crossmap") or str(Path(os.path.abspath(sys.executable)).with_name("crossmap"))
-    variant = "dbt" if key.variant == FROZEN else key.variant
+    variant = "dbt" if key.variant in DBT_FLAGS else key.variant
     cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", variant,
            "--seed", str(key.seed), "--world", str(args.world),
            "--out", str(out or args.out / key.name(DBT_PRESETS[args.config].lam)), "--resume", "--no-progress"]
@@ -147,8 +151,8 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
         cmd += ["--human-fraction", f"{key.fraction:g}"]
     if key.lam != DBT_PRESETS[args.config].lam:
         cmd += ["--lam", f"{key.lam:g}"]
-    if key.variant == FROZEN:
-        cmd.append("--frozen-o-a")
+    if key.variant in DBT_FLAGS:
+        cmd.append(DBT_FLAGS[key.variant])
     return cmd
 
 
@@ -251,8 +255,14 @@ def archive(args: argparse.Namespace) -> list[Path]:
     return copied
 
 
-def _variant_of(result: dict, config: dict) -> str:
-    return FROZEN if result["variant"] == "dbt" and config.get("mutual", True) is False else result["variant"]
+def _variant_of(result: dict, config: dict, folder: Path) -> str:
+    """The sweep variant a finished run is: dbt runs by their flags (one at most)."""
+    if result["variant"] != "dbt":
+        return result["variant"]
+    frozen, gt = config.get("mutual", True) is False, config.get("speaker_gt_paths", False) is True
+    if frozen and gt:
+        raise ValueError(f"{folder}: a dbt run with both --frozen-o-a and --speaker-gt-paths is no variant of the sweep")
+    return FROZEN if frozen else GT_PATHS if gt else "dbt"
 
 
 def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
@@ -263,7 +273,8 @@ def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
     for path in sorted(args.records.glob("*_s*/results.json")):
         result = json.loads(path.read_text())
         config = json.loads((path.parent / "run.json").read_text())["dbt_config"]
-        key = RunKey(float(config.get("human_fraction", 1.0)), _variant_of(result, config), float(config["lam"]),
+        key = RunKey(float(config.get("human_fraction", 1.0)), _variant_of(result, config, path.parent),
+                     float(config["lam"]),
                      int(result["seed"]))
         command = (_command_of(path.parent) if (path.parent / "command.txt").is_file()
                    else shlex.join(_shown(t) for t in train_command(key, args, path.parent)))
@@ -324,6 +335,7 @@ def _text_table(runs: list[Run], lam: float) -> list[str]:
             + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(TEXT_METRICS))]
     for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), (FROZEN, "CMS on a frozen o_a (DBT, no mutual training)"),
+                    (GT_PATHS, "CMS also on reference paths in fine-tuning (DBT)"),
                     ("bt", "separate speaker (raw path, GT only)")):
         rows = _select(runs, variant=v, lam=lam)
         if not rows:
@@ -358,12 +370,13 @@ def _speaker_alone_table(run_dirs: list[Path]) -> list[str]:
 
 
 def _epoch_table(runs: list[Run]) -> list[str]:
-    lines = ["| o_a | fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
+    lines = ["| CMS | fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
              "|" + "---|" * 13]
-    for r in [*_select(runs, variant="dbt"), *_select(runs, variant=FROZEN)]:
+    cms = {"dbt": "mutual", FROZEN: "frozen", GT_PATHS: "mutual, CMS + reference paths"}
+    for r in [r for v in cms for r in _select(runs, variant=v)]:
         for e in r.epochs:
-            lines.append(f"| {'frozen' if r.key.variant == FROZEN else 'mutual'} | {r.key.fraction:g} | "
+            lines.append(f"| {cms[r.key.variant]} | {r.key.fraction:g} | "
                          f"{r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
                          f"{e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
                          f"{e['aug_labeled'] or '-'} | {e['cms_val_seen_SPICE']} | {e['cms_val_unseen_SPICE']} | "
@@ -400,7 +413,7 @@ def _ordering(runs: list[Run], lam: float) -> list[str]:
 
     lines = []
     for a, b in (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt"), (FROZEN, "type2"),
-                 (FROZEN, "dbt")):
+                 (FROZEN, "dbt"), (GT_PATHS, "type2"), (GT_PATHS, "dbt")):
         if sr(a) and sr(b):
             diff = statistics.fmean(sr(a)) - statistics.fmean(sr(b))
             holds = "holds" if diff > 0 else "does not hold"
@@ -618,7 +631,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--lam-fractions", type=float, nargs="+",
                         help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
-                        help=f"default: the paper's four; {FROZEN} is dbt with --frozen-o-a")
+                        help="default: the paper's four; " + ", ".join(f"{v} is dbt with {f}" for v, f in DBT_FLAGS.items()))
     parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
                         help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")

@@ -237,8 +237,37 @@ def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun,
     assert len(_rows(tmp_path / "split" / "epochs.csv")) == 3
 
 
+def test_speaker_gt_paths_keep_the_cms_learning_when_no_rollout_passes(world_dir: Path, tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """With every own rollout declared failed, the paper's recipe gives the CMS nothing to learn
+    from in fine-tuning; `speaker_gt_paths` feeds it the batch's reference paths each update, paired
+    with their own instructions (the rows' texts)."""
+    monkeypatch.setattr(dbt_module, "speaker_rows_mask", lambda *a, **k: np.zeros(len(a[1]), dtype=bool))
+    fed: list[tuple[int, list[int]]] = []
+    real_batch = dbt_module.speaker_batch
+
+    def batch_spy(features, rec, data, rows, device):
+        if run.state.update >= run.config.pretrain_updates:
+            fed.append((rec.step_mask.shape[0], list(rows)))
+        return real_batch(features, rec, data, rows, device)
+
+    monkeypatch.setattr(dbt_module, "speaker_batch", batch_spy)
+    run = DBTRun(dbt_preset("tiny", lam=101.0, speaker_gt_paths=True), world_dir, tmp_path / "r", progress=False)
+    run.run()
+    c = run.config
+    finetune = [r for r in _rows(tmp_path / "r" / "train.csv") if r["phase"] == "finetune"]
+    assert run.state.speaker_steps == c.updates  # one CMS update per CMT update, fine-tuning included
+    assert all(int(r["speaker_rows"]) == c.batch_size and r["speaker_loss"] for r in finetune)
+    assert len(fed) == len(finetune) and all(n == len(rows) == c.batch_size for n, rows in fed)
+    assert json.loads((tmp_path / "r" / "run.json").read_text())["dbt_config"]["speaker_gt_paths"] is True
+    for variant in ("type2", "bt"):
+        with pytest.raises(SystemExit, match="--speaker-gt-paths"):
+            main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, "--speaker-gt-paths",
+                  "--world", str(world_dir), "--out", str(tmp_path / variant), "--no-progress"])
+
+
 @pytest.mark.parametrize(("variant", "extra"), [("type1", []), ("type2", []), ("bt", []), ("dbt", []),
-                                              ("dbt", ["--frozen-o-a"])])
+                                              ("dbt", ["--frozen-o-a"]), ("dbt", ["--speaker-gt-paths"])])
 def test_cli_runs_every_variant(world_dir: Path, tmp_path: Path, variant: str, extra: list[str]) -> None:
     out = tmp_path / variant
     assert main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, *extra,
@@ -246,7 +275,9 @@ def test_cli_runs_every_variant(world_dir: Path, tmp_path: Path, variant: str, e
     results = json.loads((out / "results.json").read_text())
     assert results["variant"] == variant and results["updates"] == 10
     assert bool(results["speaker"]) == (variant in ("bt", "dbt"))
-    assert json.loads((out / "run.json").read_text())["dbt_config"]["mutual"] == (extra == [])
+    config = json.loads((out / "run.json").read_text())["dbt_config"]
+    assert config["mutual"] == ("--frozen-o-a" not in extra)
+    assert config["speaker_gt_paths"] == ("--speaker-gt-paths" in extra)
     if variant == "bt":
         assert results["speaker_seconds"] > 0
         assert [int(r["aug_labeled"]) for r in _rows(out / "epochs.csv")[1:]] == [12, 12]

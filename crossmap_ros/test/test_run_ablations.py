@@ -33,14 +33,14 @@ def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, la
     """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
     folder.mkdir(parents=True)
     config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24,
-              "mutual": variant != ablations.FROZEN}
+              "mutual": variant != ablations.FROZEN, "speaker_gt_paths": variant == ablations.GT_PATHS}
     if fraction is not None:
         config["human_fraction"] = fraction
     (folder / "run.json").write_text(json.dumps({"dbt_config": config, "cmt_config": {"hidden": 128}}))
     sr = _sr(variant, fraction or 1.0, lam, seed)
     nav = {s: {"SR": sr, "SPL": sr / 2, "NE": 7.0, "OSR": 0.5} for s in ablations.SPLITS}
     text = {s: {"BLEU-4": 0.2, "CIDEr": 0.1, "ROUGE-L": 0.4, "SPICE_approx_100": 20.0} for s in ablations.SPLITS}
-    result = {"variant": "dbt" if variant == ablations.FROZEN else variant, "seed": seed, "updates": 330, "train_seconds": 600.0, "speaker_seconds": 60.0,
+    result = {"variant": "dbt" if variant in ablations.DBT_FLAGS else variant, "seed": seed, "updates": 330, "train_seconds": 600.0, "speaker_seconds": 60.0,
               "speaker_updates": 330 if variant != "type1" and variant != "type2" else 0, "navigation": nav,
               "speaker": text if variant not in ("type1", "type2") else {},
               "human_data": {"fraction": fraction or 1.0, "kept_paths": 10, "kept_instructions": 30,
@@ -173,13 +173,16 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     """dbt_frozen launches dbt with --frozen-o-a and gets rows of its own (not mixed into dbt's);
     aggregate keeps each run's record files under --records, and rebuilds the same tables from
     them alone once the run folders (checkpoints and all) are gone."""
-    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.25", "--variants", "type2", "dbt", "dbt_frozen")
+    args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.25", "--variants", "type2", "dbt", "dbt_frozen",
+                 "dbt_gt")
     _sweep(tmp_path, args)
     names = [k.name(20.0) for k in ablations.sweep(args)]
     assert names[:3] == ["type2_f0.25_s0", "dbt_f0.25_s0", "dbt_frozen_f0.25_s0"]
     cmd = ablations.train_command(ablations.RunKey(0.25, "dbt_frozen", 20.0, 1), args)
     assert cmd[cmd.index("--variant") + 1] == "dbt" and cmd[-1] == "--frozen-o-a"
     assert "--frozen-o-a" not in ablations.train_command(ablations.RunKey(0.25, "dbt", 20.0, 1), args)
+    gt = ablations.train_command(ablations.RunKey(0.25, "dbt_gt", 20.0, 1), args)
+    assert gt[gt.index("--variant") + 1] == "dbt" and gt[-1] == "--speaker-gt-paths" and "--frozen-o-a" not in gt
     doc_path = tmp_path / "docs" / "RESULTS_DBT.md"
     ablations.aggregate(args)
     doc = doc_path.read_text()
@@ -189,6 +192,10 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert any(line.startswith("| full CMT (DBT) | 2 |") and "--frozen-o-a" not in line for line in doc.splitlines())
     assert "DBT, o_a frozen (no mutual training) vs CMT-type2 (no DBT): val_unseen SR difference +0.300" in doc
     assert "| CMS on a frozen o_a (DBT, no mutual training) | 2 |" in doc
+    assert "| CMS also on reference paths in fine-tuning (DBT) | 2 |" in doc
+    assert any(line.startswith("| DBT, CMS also on reference paths | 2 |") and "--speaker-gt-paths" in line
+               for line in doc.splitlines())
+    assert sum(line.startswith("| mutual, CMS + reference paths | 0.25 |") for line in doc.splitlines()) == 6
     assert sum(line.startswith("| frozen | 0.25 | 20 |") for line in doc.splitlines()) == 2 * 3  # seeds x epochs
     assert "| 0.25 | 20 | 2 |" in doc and "| 0.25 | 20 | 4 |" not in doc  # the lambda table: dbt alone
     per_seed = next(line for line in doc.splitlines() if line.startswith("| DBT, o_a frozen (no mutual training) | 0."))
@@ -204,6 +211,13 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
         folder.rmdir()
     ablations.aggregate(args)
     assert doc_path.read_text() == doc
+    both = tmp_path / "records" / "dbt_f0.25_s9"
+    _write_run(both, "dbt_frozen", 9, 0.25)
+    config = json.loads((both / "run.json").read_text())
+    config["dbt_config"]["speaker_gt_paths"] = True
+    (both / "run.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="dbt_f0.25_s9: a dbt run with both"):
+        ablations.load_runs(args)
 
 
 def _history_pairs() -> tuple[tuple[str, str], tuple[str, str]] | None:

@@ -1,7 +1,7 @@
 """`crossmap train --phase dbt`: the DBT flags and their dispatch (torch imported only to run).
 
   crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
-                 [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--human-fraction F] [--seed N]
+                 [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--speaker-gt-paths] [--human-fraction F] [--seed N]
                  [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --seed, --batch-size, --lr, --finetune-teacher-mix,
@@ -36,6 +36,9 @@ def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--frozen-o-a", action="store_true",
                        help="dbt: read o_a without gradient, so the speaker's loss never reaches "
                             "the CMT (default: mutual training through o_a)")
+    group.add_argument("--speaker-gt-paths", action="store_true",
+                       help="dbt: in fine-tuning the CMS also learns from the batch's reference paths, "
+                            "beside the CMT's own successful rollouts (default: those alone, as the paper)")
     group.add_argument("--human-fraction", type=_fraction, metavar="F",
                        help="low-resource regime: keep this share (0 < F <= 1) of the human train "
                             "instructions, as a fixed subset of whole paths (the same for every variant "
@@ -58,11 +61,15 @@ def run_dbt(args: argparse.Namespace) -> int:
     if saved is not None:
         config = DBTConfig.from_dict(saved["dbt_config"])
     else:
+        if args.variant != "dbt" and (args.frozen_o_a or args.speaker_gt_paths):
+            raise SystemExit(f"crossmap train: --frozen-o-a and --speaker-gt-paths change the CMS of "
+                             f"--variant dbt; --variant {args.variant} has no CMS")
         overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
                      "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
                      "finetune_teacher_mix": args.finetune_teacher_mix,
                      "finetune_teacher_weight": args.finetune_teacher_weight,
-                     "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction}
+                     "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction,
+                     "speaker_gt_paths": True if args.speaker_gt_paths else None}
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

@@ -48,6 +48,11 @@ class DBTConfig(RunConfig):
     speaker_min_ndtw: float = 0.8
     """A rollout trains the CMS only if it reached the goal (success_radius) with nDTW to the
     reference path >= this, i.e. along the route its instruction describes (0: goal only)."""
+    speaker_gt_paths: bool = False
+    """dbt fine-tuning: the CMS also learns from the reference paths of the batch's human rows
+    (teacher-forced, as in pre-training), beside its CMT's own successes. False is the paper's
+    recipe; at the ablation budget only 2-3 of 24 rows an update pass the route filter and the
+    CMS's val SPICE-approx falls during fine-tuning (docs/RESULTS_DBT.md)."""
     pretrain_updates: int = 300
     epochs: int = 4
     epoch_updates: int = 150

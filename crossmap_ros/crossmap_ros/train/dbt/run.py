@@ -10,7 +10,8 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
          back-propagates into the CMT through o_a, `DBTConfig.mutual`), then per epoch
          (1) the CMS learns from the o_a of the CMT's own sampled rollouts of the batch's human
              rows that reached the goal along the described route (`DBTConfig.speaker_rollouts`,
-             `speaker_min_ndtw`), still mutually,
+             `speaker_min_ndtw`; with `speaker_gt_paths` also from those rows' reference paths),
+             still mutually,
          (2) CMS instructions for ground-truth train paths with SPICE_approx >= lambda train the CMT,
          (3) once the CMS's mean validation SPICE_approx passes lambda, it labels augmentation
              paths (R2R_aug.json) for the next epoch's CMT training.
@@ -229,25 +230,33 @@ class DBTRun:
         self.state.speaker_steps += 1
         return loss
 
-    def _with_speaker(self, cmt_loss: torch.Tensor, rec: StepRecord, rows: np.ndarray,
-                      keep: np.ndarray | None = None) -> dict[str, str]:
-        """The CMT's update and the CMS's on the paths `rec` (its rows `keep`, default all) paired
-        with the instructions of `rows`: one joint step when `mutual`, else the CMT first, then
-        the speaker on the updated CMT's o_a (frozen, no gradient into the CMT)."""
+    def _with_speaker(self, cmt_loss: torch.Tensor, rows: np.ndarray,
+                      parts: list[tuple[StepRecord, np.ndarray | None]]) -> dict[str, str]:
+        """The CMT's update and the CMS's on each part's paths `rec` (its rows `keep`, None: all)
+        paired with the instructions of `rows`, the parts' losses averaged by rows as one batch
+        would be: one joint step when `mutual`, else the CMT first, then the speaker on the
+        updated CMT's o_a (frozen, no gradient into the CMT)."""
         assert self.speaker is not None and self.train_features is not None
         c, train = self.config, self.data["train"]
 
-        def batch():
-            b = speaker_batch(self.train_features, rec, train, rows, self.device)
-            return b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
+        def loss() -> torch.Tensor:
+            mode = mode_for(self.state.speaker_steps, True)
+            batches = [speaker_batch(self.train_features, rec, train, rows, self.device) for rec, _ in parts]
+            batches = [b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
+                       for b, (_, keep) in zip(batches, parts)]
+            total = sum(b.input_ids.shape[0] for b in batches)
+            return sum(speaker_loss(self.speaker, b, mode, self.generator) * (b.input_ids.shape[0] / total)
+                       for b in batches)
 
         if not c.mutual:
             cmt = self._step(self.cmt_opt, self.cmt, cmt_loss)
-            return {"cmt_loss": f"{cmt:.4f}", "speaker_loss": f"{self._speaker_on(batch()):.4f}"}
-        spk = speaker_loss(self.speaker, batch(), mode_for(self.state.speaker_steps, True), self.generator)
+            spk = self._step(self.speaker_opt, self.speaker, loss())
+            self.state.speaker_steps += 1
+            return {"cmt_loss": f"{cmt:.4f}", "speaker_loss": f"{spk:.4f}"}
+        spk_loss = loss()
         self.state.speaker_steps += 1
-        self._joint_step(cmt_loss, spk)
-        return {"cmt_loss": f"{float(cmt_loss.item()):.4f}", "speaker_loss": f"{float(spk.item()):.4f}"}
+        self._joint_step(cmt_loss, spk_loss)
+        return {"cmt_loss": f"{float(cmt_loss.item()):.4f}", "speaker_loss": f"{float(spk_loss.item()):.4f}"}
 
     def _human_rows(self, count: int) -> np.ndarray:
         """The next `count` rows of the human stream (advances the cursor)."""
@@ -265,7 +274,7 @@ class DBTRun:
         if c.variant != "dbt":
             return {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         rec = path_record(self.tables, train, rows, c.max_steps)
-        return {"phase": "pretrain", **self._with_speaker(loss, rec, rows), "speaker_rows": len(rows)}
+        return {"phase": "pretrain", **self._with_speaker(loss, rows, [(rec, None)]), "speaker_rows": len(rows)}
 
     @property
     def _mask_weight(self) -> float:
@@ -303,9 +312,12 @@ class DBTRun:
             trajectories, rec = self._speaker_rollouts(rows, trajectories, rec)
             ok = speaker_rows_mask(self.tables, trajectories, [train.items[r].episode for r in rows],
                                    c.success_radius, c.speaker_min_ndtw)
-            row["speaker_rows"] = int(ok.sum())
-            if ok.any():
-                return {**row, **self._with_speaker(loss, rec, rows, np.flatnonzero(ok))}
+            parts = [(rec, np.flatnonzero(ok))] if ok.any() else []
+            if c.speaker_gt_paths:
+                parts.append((path_record(self.tables, train, rows, c.max_steps), None))
+            row["speaker_rows"] = int(ok.sum()) + (len(rows) if c.speaker_gt_paths else 0)
+            if parts:
+                return {**row, **self._with_speaker(loss, rows, parts)}
         return {**row, "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
 
     def _speaker_rollouts(self, rows: np.ndarray, trajectories: list[dict],
