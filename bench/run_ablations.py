@@ -439,6 +439,7 @@ def plot_sr_vs_fraction(runs: list[Run], lam: float, path: Path) -> None:
                     yerr=[statistics.stdev(x) if len(x) > 1 else 0.0 for x in values],
                     marker="o", capsize=3, label=NAMES[v])
     ax.set_xscale("log")
+    ax.minorticks_off()  # the fractions are the only ticks (a log axis adds unlabeled-looking 2e-1 etc.)
     ticks = sorted({r.key.fraction for r in runs})
     ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.set_xlabel("fraction of the human train instructions")
