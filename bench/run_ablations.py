@@ -241,18 +241,15 @@ def _commits_of(run_dir: Path) -> list[str]:
     return [line[len(COMMIT_LINE):].split()[0] for line in lines if line.startswith(COMMIT_LINE)]
 
 
-def archive(args: argparse.Namespace) -> list[Path]:
+def archive(args: argparse.Namespace) -> None:
     """Copy the record files of every finished run under --out to --records/<run>/, so that the
     tables outlive the machine's artifacts/ (checkpoints stay there)."""
-    copied = []
     for path in sorted(args.out.glob("*_s*/results.json")):
         target = args.records / path.parent.name
         target.mkdir(parents=True, exist_ok=True)
         for name in RECORD_FILES:
             if (path.parent / name).is_file():
                 shutil.copy2(path.parent / name, target / name)  # keeps the mtime old runs are dated by
-        copied.append(target)
-    return copied
 
 
 def _variant_of(result: dict, config: dict, folder: Path) -> str:
@@ -274,8 +271,7 @@ def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
         result = json.loads(path.read_text())
         config = json.loads((path.parent / "run.json").read_text())["dbt_config"]
         key = RunKey(float(config.get("human_fraction", 1.0)), _variant_of(result, config, path.parent),
-                     float(config["lam"]),
-                     int(result["seed"]))
+                     float(config["lam"]), int(result["seed"]))
         command = (_command_of(path.parent) if (path.parent / "command.txt").is_file()
                    else shlex.join(_shown(t) for t in train_command(key, args, path.parent)))
         with (path.parent / "epochs.csv").open() as f:
@@ -481,9 +477,10 @@ def provenance(runs: list[Run], superseded: list[Path]) -> list[str]:
              for c, rs in sorted(by_commit.items(), key=lambda kv: -len(kv[1]))]
     lines = ["Code of the runs (the git commit at each launch, from the run folder's command.txt): "
              + "; ".join(parts) + "."]
-    if len(by_commit) > 1 and package_tree(list(by_commit)) is not None:
+    shared_tree = package_tree(list(by_commit)) if len(by_commit) > 1 else None
+    if shared_tree is not None:
         lines += ["", f"The runs come from {len(by_commit)} commits with the same package code (the same git tree "
-                  f"`{package_tree(list(by_commit))[:12]}` for {PACKAGE}/): one recipe."]
+                  f"`{shared_tree[:12]}` for {PACKAGE}/): one recipe."]
     elif len(by_commit) > 1:
         lines += ["", "**The runs come from different commits** (a resumed run lists each launch's): "
                   "rows can mix recipes; check `git log --oneline A..B -- crossmap_ros/crossmap_ros/train` "

@@ -221,15 +221,6 @@ class DBTRun:
             self.config.clip_gradients(model)
             optimizer.step()
 
-    def _speaker_on(self, batch) -> float:
-        assert self.speaker is not None
-        bidirectional = self.config.variant == "dbt"
-        loss = speaker_update(self.speaker, self.speaker_opt, batch,
-                              mode_for(self.state.speaker_steps, bidirectional), self.generator,
-                              self.config.grad_clip)
-        self.state.speaker_steps += 1
-        return loss
-
     def _with_speaker(self, cmt_loss: torch.Tensor, rows: np.ndarray,
                       parts: list[tuple[StepRecord, np.ndarray | None]]) -> dict[str, str]:
         """The CMT's update and the CMS's on each part's paths `rec` (its rows `keep`, None: all)
@@ -241,9 +232,9 @@ class DBTRun:
 
         def loss() -> torch.Tensor:
             mode = mode_for(self.state.speaker_steps, True)
-            batches = [speaker_batch(self.train_features, rec, train, rows, self.device) for rec, _ in parts]
+            whole = (speaker_batch(self.train_features, rec, train, rows, self.device) for rec, _ in parts)
             batches = [b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
-                       for b, (_, keep) in zip(batches, parts)]
+                       for b, (_, keep) in zip(whole, parts)]
             total = sum(b.input_ids.shape[0] for b in batches)
             return sum(speaker_loss(self.speaker, b, mode, self.generator) * (b.input_ids.shape[0] / total)
                        for b in batches)
@@ -389,7 +380,8 @@ class DBTRun:
             rows = epoch_batches(len(train), c.speaker_batch_size, s.speaker_steps, c.seed + 17)
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                                   train, rows, self.device)
-            self._speaker_on(batch)
+            speaker_update(self.speaker, self.speaker_opt, batch, "causal", self.generator, c.grad_clip)
+            s.speaker_steps += 1  # Speaker-Follower's speaker: causal masking only
             bar.update(1)
         bar.close()
         idx = choose(len(self.aug_episodes), c.aug_paths_per_epoch * c.epochs, [c.seed, 0, 3])
