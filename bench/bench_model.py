@@ -1,21 +1,26 @@
-"""Benchmark of the CMT (not a test): the fp32 path as it was against the fast path, side by side.
+"""Benchmark of the CMT (not a test): every path this CPU has, side by side, and the one `auto` picks.
 
-- fp32: the straightforward step encoder (`model/reference.py`: every token through every layer,
-  padding columns kept) in fp32, i.e. the CMT before the fast path.
-- fast: the CMT's own encoder ([CLS]-only last layer, word queries and memory once per episode,
-  padding columns dropped) under bf16 autocast for training, and with bf16 weights for the
-  batch-1 robot step (`NavigationPolicy(precision="bf16")`).
+Paths (all in one process, alternating round by round so each sees the same machine):
+- reference: the straightforward step encoder (`model/reference.py`: every token through every
+  layer, padding columns kept) in fp32, i.e. the CMT before the fast path;
+- fp32: the CMT's own encoder ([CLS]-only last layer, word queries and memory once per episode,
+  padding columns dropped) in fp32;
+- bf16: the same under bf16 autocast (training) or with bf16 weights (robot step), timed only where
+  the CPU has bf16 units (amx_bf16 or avx512_bf16) unless `--emulated-bf16` asks for it anyway.
+`fast` in the JSON is the path `--precision auto` picks on this machine (model/precision.py).
 
 Training: one pre-training update as the trainer runs it (teacher forcing and path masking in one
-forward, backward, Adam) on random tensors of the embedded world's shapes; the fp32 and fast
-updates alternate round by round so both see the same machine. Step: `NavigationPolicy.step` at
-batch 1, i.e. everything the robot runs per step (view and candidate features, angle features,
-encoder, cached decoder, probabilities), over episodes that cycle through a short spoken command,
-a medium and a long instruction; reset: encoding the instruction. Times are CPU seconds of this
+forward, backward, Adam) on random tensors of the embedded world's shapes. Step:
+`NavigationPolicy.step` at batch 1, i.e. everything the robot runs per step (view and candidate
+features, angle features, encoder, cached decoder, probabilities), over episodes that cycle
+through a short spoken command, a medium and a long instruction; reset: encoding the
+instruction. The step's compute floor is its counted floating-point operations
+(torch.utils.flop_counter, matrix products) divided by this core's measured fp32 matrix-product
+rate at the step's own shapes; the output shows the arithmetic. Times are CPU seconds of this
 one-thread process, which other processes on a shared VM inflate far less than wall time; wall
 medians are printed beside them.
 
-    .venv/bin/python bench/bench_model.py [--json] [--configs paper small] [--updates 5]
+    .venv/bin/python bench/bench_model.py [--json] [--configs paper small] [--updates 5] [--emulated-bf16]
 """
 
 from __future__ import annotations
@@ -24,8 +29,6 @@ import argparse
 import copy
 import json
 import math
-import os
-import platform
 import statistics
 import time
 from collections.abc import Callable
@@ -33,18 +36,19 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
+from crossmap_ros.model import hardware
 from crossmap_ros.model.cmt import CrossMapTransformer, NavBatch
 from crossmap_ros.model.config import CMTConfig
 from crossmap_ros.model.inference import CandidateEdge, NavigationPolicy
-from crossmap_ros.model.precision import autocast
+from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.model.reference import reference_encoder
 from crossmap_ros.train.losses import path_masking_loss
 
 REPO = Path(__file__).resolve().parents[1]
 NUM_CANDIDATES = 6
 TOKENS = 42
-PATHS = ("fp32", "fast")
 INSTRUCTIONS = (
     "go to the kitchen",
     "walk out of the bedroom, turn left into the hallway and stop at the top of the stairs",
@@ -99,11 +103,11 @@ class TrainingCase:
         self.path, self.batch, self.targets = path, batch, targets
 
     def update(self) -> None:
-        if self.path == "fp32":
+        if self.path == "reference":
             with reference_encoder(self.model):
                 self._update("fp32")
         else:
-            self._update("bf16")
+            self._update(self.path)
 
     def _update(self, precision: str) -> None:
         model, batch, targets = self.model, self.batch, self.targets
@@ -121,19 +125,19 @@ def timed(fn: Callable[[], object]) -> tuple[float, float]:
     return time.process_time() - cpu, time.perf_counter() - wall
 
 
-def time_training(config: CMTConfig, args: argparse.Namespace) -> dict[str, dict[str, float]]:
+def time_training(config: CMTConfig, paths: list[str], args: argparse.Namespace) -> dict[str, dict[str, float]]:
     batch, targets = random_batch(args.batch, args.steps, config.view_dim, seed=0)
     cases, out = {}, {}
-    for path in PATHS:
+    for path in paths:
         reset_peak_rss()
         cases[path] = TrainingCase(config, path, batch, targets)
         cases[path].update()  # warm-up
         out[path] = {"peak_rss_mib": peak_rss_mib()}
-    samples: dict[str, list[tuple[float, float]]] = {path: [] for path in PATHS}
+    samples: dict[str, list[tuple[float, float]]] = {path: [] for path in paths}
     for _ in range(args.updates):
-        for path in PATHS:
+        for path in paths:
             samples[path].append(timed(cases[path].update))
-    for path in PATHS:
+    for path in paths:
         cpu = statistics.median(s[0] for s in samples[path])
         out[path].update({"s_per_update": cpu, "episodes_per_s": args.batch / cpu,
                           "wall_s_per_update": statistics.median(s[1] for s in samples[path])})
@@ -145,15 +149,20 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
 
+def random_step_inputs(rng: np.random.Generator, view_dim: int, t: int) -> tuple[np.ndarray, list[CandidateEdge]]:
+    pano = rng.standard_normal((36, view_dim)).astype(np.float32)
+    edges = [CandidateEdge(f"n{t}_{j}", float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(-0.4, 0.4)),
+                           float(rng.uniform(0.5, 3.0))) for j in range(NUM_CANDIDATES)]
+    return pano, edges
+
+
 def robot_episode(policy: NavigationPolicy, instruction: str, steps: int, rng: np.random.Generator,
                   view_dim: int) -> tuple[float, list[float]]:
     """(reset ms, per-step ms) of one episode of random panoramas and edges."""
     reset_ms = 1000 * timed(lambda: policy.reset(instruction))[0]
     heading, step_ms = 0.0, []
     for t in range(steps):
-        pano = rng.standard_normal((36, view_dim)).astype(np.float32)
-        edges = [CandidateEdge(f"n{t}_{j}", float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(-0.4, 0.4)),
-                               float(rng.uniform(0.5, 3.0))) for j in range(NUM_CANDIDATES)]
+        pano, edges = random_step_inputs(rng, view_dim, t)
         cpu = time.process_time()
         decision = policy.step(pano, heading, edges)
         step_ms.append(1000 * (time.process_time() - cpu))
@@ -162,24 +171,49 @@ def robot_episode(policy: NavigationPolicy, instruction: str, steps: int, rng: n
     return reset_ms, step_ms
 
 
-def time_robot_step(config: CMTConfig, args: argparse.Namespace) -> dict[str, dict[str, float]]:
+def step_policies(model: CrossMapTransformer, paths: list[str]) -> dict[str, NavigationPolicy]:
+    return {path: NavigationPolicy(copy.deepcopy(model), precision="fp32" if path == "reference" else path)
+            for path in paths}
+
+
+def time_robot_step(config: CMTConfig, paths: list[str], args: argparse.Namespace) -> dict[str, dict[str, float]]:
     torch.manual_seed(0)
-    model = CrossMapTransformer(config, pretrained_words=False)
-    policies = {"fp32": NavigationPolicy(copy.deepcopy(model)),
-                "fast": NavigationPolicy(copy.deepcopy(model), precision="bf16")}
-    resets: dict[str, list[float]] = {path: [] for path in PATHS}
-    steps: dict[str, list[float]] = {path: [] for path in PATHS}
+    policies = step_policies(CrossMapTransformer(config, pretrained_words=False), paths)
+    resets: dict[str, list[float]] = {path: [] for path in paths}
+    steps: dict[str, list[float]] = {path: [] for path in paths}
     rng = np.random.default_rng(0)
-    with reference_encoder(policies["fp32"].model):
+    with reference_encoder(policies["reference"].model):
         for episode in range(args.episodes + 1):  # episode 0 warms up
-            for path in PATHS:
+            for path in paths:
                 reset_ms, step_ms = robot_episode(policies[path], INSTRUCTIONS[episode % len(INSTRUCTIONS)],
                                                   args.steps, rng, config.view_dim)
                 if episode:
                     resets[path].append(reset_ms)
                     steps[path] += step_ms
     return {path: {"p50_ms": percentile(steps[path], 0.5), "p95_ms": percentile(steps[path], 0.95),
-                   "reset_p50_ms": percentile(resets[path], 0.5)} for path in PATHS}
+                   "reset_p50_ms": percentile(resets[path], 0.5)} for path in paths}
+
+
+def step_compute_floor(config: CMTConfig) -> dict[str, float]:
+    """FLOPs of one fp32 batch-1 step (the long instruction, step 4 of its episode), the core's fp32
+    matrix rate at the step's widest shapes, and their quotient: no fp32 step can be faster."""
+    torch.manual_seed(0)
+    policy = NavigationPolicy(CrossMapTransformer(config, pretrained_words=False), precision="fp32")
+    rng = np.random.default_rng(1)
+    policy.reset(INSTRUCTIONS[2])
+    for t in range(3):
+        pano, edges = random_step_inputs(rng, config.view_dim, t)
+        if policy.step(pano, 0.0, edges).stop:
+            policy.reset(INSTRUCTIONS[2])
+    pano, edges = random_step_inputs(rng, config.view_dim, 3)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        policy.step(pano, 0.0, edges)
+    flops = counter.get_total_flops()
+    shape = (37, config.hidden, config.ff_dim)  # the views + [CLS] through a feed-forward layer
+    rate = hardware.matmul_gflops("fp32", *shape, seconds=0.5)
+    return {"step_mflop": flops / 1e6, "fp32_gflops": rate, "rate_shape_mkn": list(shape),
+            "floor_ms": flops / (rate * 1e9) * 1000}
 
 
 def default_view_dim() -> int:
@@ -196,35 +230,56 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=8, help="actions per episode")
     parser.add_argument("--updates", type=int, default=5, help="timed training updates per path")
     parser.add_argument("--episodes", type=int, default=12, help="batch-1 episodes per path")
+    parser.add_argument("--emulated-bf16", action="store_true",
+                        help="also time bf16 on a CPU without bf16 units (where it is emulated)")
     parser.add_argument("--json", action="store_true", help="print one JSON object and nothing else")
     args = parser.parse_args()
     torch.set_num_threads(1)
     view_dim = args.view_dim or default_view_dim()
+    auto = resolve_precision("auto", "cpu")
+    paths = ["reference", "fp32"]
+    if auto.used == "bf16" or args.emulated_bf16:
+        paths.append("bf16")
     setup = {
-        "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-                    "torch": torch.__version__, "threads": 1,
-                    "amx_bf16": "amx_bf16" in Path("/proc/cpuinfo").read_text()},
+        "machine": hardware.machine_summary(),
+        "auto": auto.to_dict(),
+        "paths": paths,
         "inputs": {"view_dim": view_dim, "batch": args.batch, "steps": args.steps,
                    "candidates": NUM_CANDIDATES, "tokens": TOKENS, "timer": "process CPU time"},
     }
     results: dict[str, dict] = {"train_eps": {}, "train_peak_rss_mib": {}, "step_ms_p50": {},
-                                "step_ms_p95": {}, "reset_ms_p50": {}, "ratios": {}}
+                                "step_ms_p95": {}, "reset_ms_p50": {}, "step_floor": {}, "ratios": {}}
     for name in args.configs:
         config = getattr(CMTConfig, name)(view_dim)
-        training = time_training(config, args)
-        robot = time_robot_step(config, args)
-        results["train_eps"][name] = {p: training[p]["episodes_per_s"] for p in PATHS}
-        results["train_peak_rss_mib"][name] = {p: training[p]["peak_rss_mib"] for p in PATHS}
-        results["step_ms_p50"][name] = {p: robot[p]["p50_ms"] for p in PATHS}
-        results["step_ms_p95"][name] = {p: robot[p]["p95_ms"] for p in PATHS}
-        results["reset_ms_p50"][name] = {p: robot[p]["reset_p50_ms"] for p in PATHS}
+        training = time_training(config, paths, args)
+        step_policy = NavigationPolicy(CrossMapTransformer(config, pretrained_words=False), precision="auto")
+        step_fast = step_policy.precision.used  # auto's robot-step choice: the faster where bf16 units exist
+        robot = time_robot_step(config, paths, args)
+        floor = step_compute_floor(config)
+        fast = {"train": auto.used, "step": step_fast}
+        results["train_eps"][name] = {"fp32": training["reference"]["episodes_per_s"],
+                                      "fast": training[fast["train"]]["episodes_per_s"],
+                                      **{f"path_{p}": training[p]["episodes_per_s"] for p in paths}}
+        results["train_peak_rss_mib"][name] = {p: training[p]["peak_rss_mib"] for p in paths}
+        for key, field in (("step_ms_p50", "p50_ms"), ("step_ms_p95", "p95_ms"), ("reset_ms_p50", "reset_p50_ms")):
+            results[key][name] = {"fp32": robot["reference"][field], "fast": robot[fast["step"]][field],
+                                  **{f"path_{p}": robot[p][field] for p in paths}}
+        results["step_floor"][name] = {**floor, "fast_over_floor": robot[fast["step"]]["p50_ms"] / floor["floor_ms"],
+                                       "arithmetic": f"{floor['step_mflop']:.1f} MFLOP / {floor['fp32_gflops']:.1f} "
+                                                     f"GFLOP/s = {floor['floor_ms']:.2f} ms"}
         results["ratios"][name] = {
-            "train_fast_over_fp32": training["fast"]["episodes_per_s"] / training["fp32"]["episodes_per_s"],
-            "train_wall_fast_over_fp32": training["fp32"]["wall_s_per_update"] / training["fast"]["wall_s_per_update"],
-            "step_fp32_over_fast": robot["fp32"]["p50_ms"] / robot["fast"]["p50_ms"],
+            "fast_is": fast,
+            "train_fast_over_reference": training[fast["train"]]["episodes_per_s"] / training["reference"]["episodes_per_s"],
+            "train_fp32_over_reference": training["fp32"]["episodes_per_s"] / training["reference"]["episodes_per_s"],
+            "train_wall_fast_over_reference": training["reference"]["wall_s_per_update"]
+            / training[fast["train"]]["wall_s_per_update"],
+            "step_reference_over_fast": robot["reference"]["p50_ms"] / robot[fast["step"]]["p50_ms"],
+            "step_fp32_over_fast": robot["fp32"]["p50_ms"] / robot[fast["step"]]["p50_ms"],
+            **({"train_bf16_over_fp32": training["bf16"]["episodes_per_s"] / training["fp32"]["episodes_per_s"],
+                "step_fp32_over_bf16": robot["fp32"]["p50_ms"] / robot["bf16"]["p50_ms"]} if "bf16" in paths else {}),
         }
         if not args.json:
-            print(json.dumps({name: {"training": training, "robot_step": robot,
+            print(json.dumps({name: {"training": training, "robot_step": robot, "step_floor": results["step_floor"][name],
                                      "ratios": results["ratios"][name]}}, indent=1), flush=True)
     if args.json:
         print(json.dumps({**setup, **results}, indent=1))

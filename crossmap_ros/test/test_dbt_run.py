@@ -15,6 +15,7 @@ from safetensors.torch import load_file
 from train_worlds import make_grid_world
 
 from crossmap_ros.cli import main
+from crossmap_ros.model.precision import resolve_precision
 from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.train import losses as losses_module
@@ -54,6 +55,15 @@ def _run(world: Path, out: Path, **overrides) -> DBTRun:
 def lam0(world_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> DBTRun:
     """One uninterrupted run with lambda 0 (every generated instruction passes)."""
     return _run(world_dir, tmp_path_factory.mktemp("lam0") / "r", lam=0.0)
+
+
+def test_the_dbt_loop_records_its_resolved_precision(lam0: DBTRun) -> None:
+    """DBT used to accept --precision and run fp32 whatever it said; now it resolves and records it."""
+    here = resolve_precision("auto", "cpu").to_dict()
+    out = lam0.folder.out
+    assert lam0.config.precision == "auto" and lam0.precision.to_dict() == here
+    assert json.loads((out / "run.json").read_text())["precision"] == here
+    assert json.loads((out / "results.json").read_text())["precision"] == here
 
 
 def test_lambda_zero_admits_generated_data_and_augmentation(lam0: DBTRun) -> None:

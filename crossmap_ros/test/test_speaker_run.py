@@ -12,6 +12,7 @@ from safetensors.torch import load_file
 from train_worlds import FEATURE_DIM, make_grid_world
 
 from crossmap_ros.cli import main
+from crossmap_ros.model.precision import resolve_precision
 from crossmap_ros.model.checkpoint import CheckpointError, save_checkpoint, weights_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
@@ -53,6 +54,8 @@ def test_cms_run_writes_best_speaker_tied_to_its_cmt(world_dir: Path, cmt_dir: P
     state = json.loads((out / "speaker" / "trainer_state.json").read_text())
     assert state["features"] == "cmt_o_a" and state["cmt_sha256"] == weights_digest(cmt_dir)
     assert results["updates"] == 6 and set(results["speaker"]) == {"val_seen", "val_unseen"}
+    here = resolve_precision("auto", "cpu").to_dict()  # what auto means on this machine (test_precision.py)
+    assert json.loads((out / "run.json").read_text())["precision"] == results["precision"] == here
     path = json.loads((world_dir / "r2r" / "R2R_val_unseen.json").read_text())[0]
     describer = PathDescriber.from_checkpoints(cmt_dir, out / "speaker")
     assert describer.describe(World.load(world_dir), path["scan"], path["path"], beam_size=1).strip()

@@ -36,13 +36,18 @@ OLD_SPEAKER = {"features": "cmt_o_a", "size": "small", "batch_size": 32, "lr": 0
 
 
 def test_run_json_of_today_still_loads() -> None:
-    assert TrainConfig.from_dict(OLD_TRAIN) == preset("paper")
+    # runs of then asked for bf16 explicitly and keep it on resume (today's default is auto)
+    assert TrainConfig.from_dict(OLD_TRAIN) == dataclasses.replace(preset("paper"), precision="bf16")
     assert TrainConfig.from_dict(OLD_TRAIN).betas == (0.99, 0.9)
-    # weight_decay absent: the default 0; the recipe fields of issue 12 absent: the recipe it started with
+    # weight_decay absent: the default 0; the recipe fields of issue 12 absent: the recipe it started with;
+    # no precision field: the DBT loop of then ran fp32
     assert DBTConfig.from_dict(OLD_DBT) == dbt_preset("tiny", mutual=False, speaker_rollouts="dagger",
-                                                      speaker_min_ndtw=0.0)
+                                                      speaker_min_ndtw=0.0, precision="fp32")
     assert dbt_preset("tiny").mutual and dbt_preset("tiny").speaker_rollouts == "own"  # new runs: the fixes
-    assert SpeakerRunConfig.from_dict(OLD_SPEAKER) == SpeakerRunConfig()
+    assert SpeakerRunConfig.from_dict(OLD_SPEAKER) == SpeakerRunConfig(precision="bf16")
+    no_precision = {k: v for k, v in OLD_TRAIN.items() if k != "precision"}
+    assert TrainConfig.from_dict(no_precision).precision == "fp32"  # before the field: fp32, as it ran
+    assert preset("paper").precision == dbt_preset("tiny").precision == SpeakerRunConfig().precision == "auto"
 
 
 @pytest.mark.parametrize("config", [*PRESETS.values(), *DBT_PRESETS.values(), SpeakerRunConfig()],
@@ -77,7 +82,7 @@ def test_nav_resume_reads_todays_run_json(tmp_path: Path) -> None:
                                                    "world_size": 1, "train_config": OLD_TRAIN, "model_config": {}}))
     config, model, ablation = train_command.resolve_config(_train_args(tmp_path, "--resume", "--updates", "30001"))
     assert (model, ablation, config.updates) == ("seq2seq", "no_vision", 30001)
-    assert dataclasses.replace(config, updates=30000) == preset("paper")
+    assert dataclasses.replace(config, updates=30000) == dataclasses.replace(preset("paper"), precision="bf16")
 
 
 def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -104,7 +109,7 @@ def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch
                                                       "cmt": None, "cmt_sha256": None}))
     for phase, out in (("dbt", dbt_out), ("speaker", speaker_out)):
         assert main(["train", "--phase", phase, "--world", str(tmp_path), "--out", str(out), "--resume"]) == 0
-    assert seen == {"DBTConfig": dbt_preset("tiny", **DBTConfig.BEFORE_FIELD), "SpeakerRunConfig": SpeakerRunConfig()}
+    assert seen == {"DBTConfig": dbt_preset("tiny", **DBTConfig.BEFORE_FIELD), "SpeakerRunConfig": SpeakerRunConfig(precision="bf16")}
 
 
 def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

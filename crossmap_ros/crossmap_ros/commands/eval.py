@@ -37,8 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     mode.add_argument("--agent", choices=("random", "shortest"), help="reference agent")
     parser.add_argument("--world", type=Path, help="world directory (--checkpoint and --agent modes)")
     parser.add_argument("--device", default="cpu", help="torch device for --checkpoint")
-    parser.add_argument("--precision", default="fp32", choices=PRECISIONS,
-                        help="--checkpoint: compute precision of the rollouts (bf16 autocast, fp16 CUDA only)")
+    parser.add_argument("--precision", default="auto", choices=PRECISIONS,
+                        help="--checkpoint: compute precision of the rollouts (auto: bf16 autocast where the "
+                             "hardware has bf16 units, else fp32; fp16 CUDA only); recorded in the metrics file")
     parser.add_argument("--out", type=Path,
                         help="--trajectories: the metrics (JSON); --checkpoint/--agent: the trajectories, "
                              "with the metrics beside them in <stem>.metrics.json")

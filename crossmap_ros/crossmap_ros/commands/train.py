@@ -67,7 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out (its config is kept)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, mps ...")
     parser.add_argument("--precision", choices=PRECISIONS,
-                        help="fp32, bf16 (autocast; the default) or fp16 (CUDA only); weights stay fp32")
+                        help="auto (the default: bf16 autocast where the CPU has bf16 units or the GPU "
+                             "supports it, else fp32), fp32, bf16 or fp16 (CUDA only); weights stay fp32; "
+                             "every phase records what it used and why in run.json")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process (1 is fastest here)")
     parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")

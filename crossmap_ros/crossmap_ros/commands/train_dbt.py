@@ -5,7 +5,7 @@
                  [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --seed, --batch-size, --lr, --finetune-teacher-mix,
---finetune-teacher-weight, --max-minutes, --resume, --device, --threads, --no-progress) mean
+--finetune-teacher-weight, --max-minutes, --resume, --device, --precision, --threads, --no-progress) mean
 what they mean for `crossmap train`; --config, --model, --ablation,
 --updates and the other navigation-only flags are ignored in this phase.
 """
@@ -69,7 +69,7 @@ def run_dbt(args: argparse.Namespace) -> int:
                      "finetune_teacher_mix": args.finetune_teacher_mix,
                      "finetune_teacher_weight": args.finetune_teacher_weight,
                      "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction,
-                     "speaker_gt_paths": True if args.speaker_gt_paths else None}
+                     "speaker_gt_paths": True if args.speaker_gt_paths else None, "precision": args.precision}
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)

@@ -5,7 +5,7 @@
                  [--updates 2000] [--eval-every 250] [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --updates, --eval-every, --checkpoint-every, --batch-size, --lr,
---seed, --max-minutes, --resume, --device, --threads, --no-progress) mean what they mean for
+--seed, --max-minutes, --resume, --device, --precision, --threads, --no-progress) mean what they mean for
 `crossmap train`. Then `crossmap describe --checkpoint CMT_CHECKPOINT --speaker DIR/speaker ...`.
 """
 

@@ -13,7 +13,8 @@ from typing import Any, TypeVar
 MINILM_VOCAB_SIZE = 30522
 MINILM_DIM = 384
 MAX_TOKENS = 42  # 40 subwords + CLS + SEP(EOS)
-PRECISIONS = ("fp32", "bf16", "fp16")  # compute precision (model/precision.py); weights stay fp32
+COMPUTE_PRECISIONS = ("fp32", "bf16", "fp16")  # what the matrix products run in; weights stay fp32
+PRECISIONS = ("auto", *COMPUTE_PRECISIONS)  # what a user asks for (model/precision.py resolves auto)
 MINILM_POSITIONS = 512  # MiniLM's position embeddings: the longest instruction it can start from
 
 T = TypeVar("T", bound="_JsonConfig")

@@ -8,7 +8,10 @@ traversed edge (`Decision.heading`), which the caller passes back as `robot_head
 
 from __future__ import annotations
 
+import copy
 import math
+import statistics
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +24,7 @@ from .contract import InferenceContract
 from .interface import NavigationModel
 from .language import InstructionTokenizer, blank_instructions
 from .policy_loader import load_policy
-from .precision import check_precision, dtype_of
+from .precision import PrecisionChoice, dtype_of, resolve_precision
 
 
 @dataclass(frozen=True)
@@ -57,16 +60,17 @@ class NavigationPolicy:
     """
 
     def __init__(
-        self, model: NavigationModel, device: str | torch.device = "cpu", precision: str = "fp32",
+        self, model: NavigationModel, device: str | torch.device = "cpu", precision: str = "auto",
         contract: InferenceContract | None = None,
     ) -> None:
         """`precision` bf16 (or fp16 on CUDA) converts the weights themselves: at batch 1 an
         autocast region would re-cast every weight at every step. The model is moved here, once.
+        `auto` is fp32 on a CPU without bf16 units; where the hardware has bf16, it times a few
+        steps in both and keeps the faster, since at batch 1 the step is often not bound by matrix
+        products (`self.precision` says what was chosen and why).
         Without a `contract`, the one of a checkpoint without training info (model/contract.py)."""
-        check_precision(precision, device)
+        choice = resolve_precision(precision, device)
         self.device = torch.device(device)
-        self.dtype = dtype_of(precision)
-        self.model = model.to(self.device, self.dtype).eval()
         self.config = model.config
         self.contract = contract or InferenceContract.of(self.config, {})
         self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
@@ -74,10 +78,46 @@ class NavigationPolicy:
         self._cache = None
         self._action = None
         self._finished = True
+        if choice.requested == "auto" and choice.used != "fp32":
+            choice = self._faster_of(model, choice)
+        self.precision: PrecisionChoice = choice
+        self._use(model, choice.used)
+
+    def _use(self, model: NavigationModel, precision: str) -> None:
+        self.dtype = dtype_of(precision)
+        self.model = model.to(self.device, self.dtype).eval()
+
+    def _faster_of(self, model: NavigationModel, choice: PrecisionChoice) -> PrecisionChoice:
+        """`choice` or fp32, whichever runs the robot step faster here (median of a few steps)."""
+        medians = {}
+        for precision in ("fp32", choice.used):
+            self._use(copy.deepcopy(model), precision)
+            medians[precision] = self.probe_step_ms()
+        used = min(medians, key=medians.get)
+        timing = ", ".join(f"{p} {ms:.2f} ms" for p, ms in medians.items())
+        return PrecisionChoice("auto", used, f"{choice.reason}; batch-1 step measured {timing} -> {used}",
+                               cpu=choice.cpu)
+
+    def probe_step_ms(self, steps: int = 6, rounds: int = 2) -> float:
+        """Median CPU milliseconds of one step on random panoramas and four edges (ends the episode)."""
+        rng = np.random.default_rng(0)
+        edges = [CandidateEdge(f"probe{j}", j * math.pi / 2, 0.0, 2.0) for j in range(4)]
+        times = []
+        for _ in range(rounds):
+            self.reset("walk past the table and stop at the door")
+            for _ in range(steps):
+                pano = rng.standard_normal((NUM_VIEWS, self.config.view_dim)).astype(np.float32)
+                tic = time.process_time()
+                decision = self.step(pano, 0.0, edges)
+                times.append(1000 * (time.process_time() - tic))
+                if decision.stop:
+                    self.reset("walk past the table and stop at the door")
+        self._finished = True
+        return statistics.median(times)
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "fp32"
+        cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "auto"
     ) -> NavigationPolicy:
         """Load on the CPU (load_policy); __init__ moves it to `device` in `precision` in one step."""
         loaded = load_policy(path)

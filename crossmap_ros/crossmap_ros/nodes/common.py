@@ -112,6 +112,17 @@ def r2r_heading(yaw: float) -> float:
     return (math.pi / 2.0 - yaw) % (2.0 * math.pi)
 
 
+def precision_problem(precision: str, device: str) -> str:
+    """Why `precision` cannot run on `device` ("" when it can), before any model is loaded."""
+    from crossmap_ros.model.precision import check_precision
+
+    try:
+        check_precision(precision, device)
+    except ValueError as error:
+        return f"parameter 'precision': {error}"
+    return ""
+
+
 def device_problem(device: str) -> str:
     """Why torch cannot run on `device` ("" when it can): checked before any model is loaded."""
     import torch

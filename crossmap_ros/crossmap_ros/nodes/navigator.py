@@ -58,6 +58,7 @@ from crossmap_ros.nodes.common import (
     declare,
     device_problem,
     follow_parameters,
+    precision_problem,
     r2r_heading,
     ros_yaw,
     spin_nodes,
@@ -154,6 +155,10 @@ class Navigator(Node):
                                    read_only=True)
         self._device = declare(self, "device", "cpu", "Torch device for the policy: cpu, cuda, cuda:1, ...",
                                read_only=True)
+        self._precision = declare(
+            self, "precision", "auto", "Compute precision of the policy: auto (fp32 on a CPU without bf16 "
+            "units; where the hardware has bf16, the faster of the two on a few timed steps), fp32, bf16, "
+            "fp16 (CUDA only). The startup log says what was used and why.", read_only=True)
         threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).",
                           read_only=True, limits=(0, 256))
         self._max_steps = declare(self, "max_steps", MAX_STEPS, "Step limit per instruction when a goal gives 0.",
@@ -174,7 +179,7 @@ class Navigator(Node):
             self, "feature_limit", 1000.0, "Largest magnitude a panorama feature may have; a panorama "
             "with a larger value is rejected as corrupt or spoofed (real features are O(1) to O(10)).",
             read_only=True, limits=(1e-6, 1e30))
-        problem = device_problem(self._device)
+        problem = device_problem(self._device) or precision_problem(self._precision, self._device)
         if problem:
             raise StartupError(f"navigator: {problem}")
 
@@ -216,8 +221,11 @@ class Navigator(Node):
         if self._policy is not None:
             self.get_logger().info(
                 f"policy from {self._checkpoint} on {self._device} (view_dim {self._view_dim}); "
+                f"precision {self._policy.precision.used} ({self._policy.precision.reason}); "
                 f"edges via {edges_service}"
             )
+            if self._policy.precision.warning:
+                self.get_logger().warning(self._policy.precision.warning)
 
     def _load_policy(self, threads: int) -> tuple[Any, str]:
         """The policy, or None and the reason: the node keeps serving and answers goals with it."""
@@ -231,7 +239,7 @@ class Navigator(Node):
                 self._checkpoint = str(default_checkpoint())
             if threads > 0:
                 torch.set_num_threads(threads)
-            return NavigationPolicy.from_checkpoint(self._checkpoint, self._device), ""
+            return NavigationPolicy.from_checkpoint(self._checkpoint, self._device, self._precision), ""
         except Exception as error:  # any unreadable checkpoint: the node serves and says why
             message = f"cannot load checkpoint {self._checkpoint or '(shipped model)'}: {error}"
         self.get_logger().error(message)

@@ -25,6 +25,9 @@ class TrainConfig(RunConfig):
     """Everything a training run needs besides the world, the output folder and the device
     (the Adam block, lr to grad_clip, and the run.json round-trip are RunConfig's)."""
 
+    BEFORE_FIELD = {"precision": "fp32"}
+    """A run.json written before the field existed ran in fp32."""
+
     model_size: str = "small"
     """`tiny` (tests), `small` (CPU) or `paper` (Table 1): the model config preset."""
     model_overrides: dict[str, Any] = field(default_factory=dict)
@@ -55,9 +58,10 @@ class TrainConfig(RunConfig):
     select_metric: str = "SR"
     """val_unseen metric that picks the best checkpoint (SR or SPL)."""
     seed: int = 0
-    precision: str = "bf16"
-    """`fp32`, `bf16` (autocast; the measured fastest on these CPUs at equal quality,
-    docs/RESULTS.md) or `fp16` (CUDA only); master weights, optimizer and loss stay fp32."""
+    precision: str = "auto"
+    """`auto` (bf16 autocast where the CPU has bf16 units or the GPU supports it, else fp32;
+    model/precision.py), `fp32`, `bf16` or `fp16` (CUDA only); master weights, optimizer and loss
+    stay fp32. run.json records what it resolved to on the machine that ran."""
     language_augment: float = 0.0
     """Probability that a training instruction is replaced by a spoken-style rewrite (train/augment.py,
     whose vocabulary the robustness evaluation never uses); 0: off."""

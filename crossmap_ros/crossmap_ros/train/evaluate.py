@@ -16,7 +16,7 @@ from torch import nn
 from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
 from crossmap_ros.outputs import write_text_atomic
-from crossmap_ros.model.precision import autocast
+from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.distributed import DistInfo, gather_lists
 from crossmap_ros.train.env import STOP, NavEnv
@@ -86,12 +86,13 @@ def metrics_path(out: Path) -> Path:
 
 def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | None = None,
                    agent: str | None = None, device: str = "cpu", batch_size: int = 64,
-                   max_steps: int | None = None, precision: str = "fp32") -> dict[str, float]:
+                   max_steps: int | None = None, precision: str = "auto") -> dict[str, float]:
     """Roll out a checkpoint (greedy) or a reference agent on `split`; write trajectories + metrics.
 
     `out` gets the R2R-format trajectories; `<out stem>.metrics.json` the aggregate and
     per-episode metrics. The checkpoint's training ablation (blanked language, zeroed vision) and
-    step limit are applied, so a policy is scored under the inputs it was trained with.
+    step limit are applied, so a policy is scored under the inputs it was trained with. The
+    metrics file records the precision the rollouts ran in (`precision` resolved on this machine).
     """
     from crossmap_ros.model.contract import InferenceContract
     from crossmap_ros.model.policy_loader import load_policy
@@ -104,14 +105,16 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     setup = TrainingWorld.load(world_dir, (split,), contract.ablation, contract.max_tokens)
     world, data = setup.world, setup.data[split]
     env = NavEnv(setup.tables, max_steps or contract.max_steps, blind=contract.blind)
+    choice = resolve_precision(precision, device)
     if model is not None:
-        with autocast(precision, device):
+        choice.announce()
+        with autocast(choice.used, device):
             trajectories = policy_trajectories(model, env, data, torch.device(device), batch_size)
     else:
         trajectories = reference_trajectories(agent or "shortest", env, data)
     summary, episodes = score(world, split, trajectories)
     write_text_atomic(out, json.dumps(trajectories))
     report = {"agent": str(checkpoint) if checkpoint else agent, "split": split, "ablation": contract.ablation,
-              "aggregate": summary, "episodes": episodes}
+              "precision": choice.to_dict() if model is not None else None, "aggregate": summary, "episodes": episodes}
     write_text_atomic(metrics_path(out), json.dumps(report, indent=1))
     return summary

@@ -25,6 +25,7 @@ import torch
 from crossmap_ros.eval.speaker_quality import speaker_text_report
 from crossmap_ros.model.compact import minilm_word_digest
 from crossmap_ros.model.describe import PathDescriber
+from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.model.shipped import STALE_CHECK_RULE, STALE_CHECK_SPLIT, stale_check_rows
 from crossmap_ros.train.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.rooms import node_room_types
@@ -49,7 +50,8 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
 
     world = World.load(world_dir)
     scorer = NavigatorScorer(world, model_dir / "cmt", device)
-    out: dict[str, Any] = {"navigator": {}, "robustness": {}, "speaker": {}}
+    out: dict[str, Any] = {"navigator": {}, "robustness": {}, "speaker": {},
+                           "precision": scorer.precision.to_dict()}
     for split in VAL_SPLITS:
         out["navigator"][split] = scorer.score(world.split(split))
         note(f"navigator {split}: SR {out['navigator'][split]['SR']:.3f}")
@@ -88,16 +90,6 @@ def _git(*args: str) -> str:
         return ""
 
 
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.is_file() else {}
 
@@ -132,7 +124,7 @@ def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Pat
         "cmt_run": {"dir": str(cmt_run), "results": _run_results(cmt_run),
                     "run": _read_json(cmt_run / "run.json")},
         "speaker_run": {"dir": str(speaker_run), "results": _run_results(speaker_run)},
-        "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
+        "machine": {"cpu": cpu_model_and_flags()[0], "cores": os.cpu_count(), "python": platform.python_version(),
                     "torch": torch.__version__, "torch_threads": torch.get_num_threads()},
         "storage": {"files": files, "total_bytes": sum(files.values()), "minilm_word_sha256": minilm_word_digest()},
     }
@@ -144,6 +136,15 @@ def _table(rows: dict[str, dict[str, Any]], columns: tuple[str, ...]) -> list[st
         cells = [f"{m[c]:.3f}" if isinstance(m.get(c), float) else str(m.get(c, "")) for c in columns]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _precision(record: dict[str, Any]) -> str:
+    """'fp32 (auto: ...)' from a record's resolved precision; runs from before it say what they asked."""
+    resolved = record.get("precision")
+    if isinstance(resolved, dict):
+        return f"{resolved['used']} ({resolved['reason']})"
+    asked = record.get("train_config", {}).get("precision")
+    return f"{asked} (as configured; resolved precision not recorded)" if asked else "not recorded"
 
 
 def _seconds(results: dict[str, Any]) -> str:
@@ -174,6 +175,8 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
              f"- machine (training time above; every metric below measured at export): {prov['machine']['cpu']}, "
              f"{prov['machine']['cores']} cores, torch {prov['machine']['torch']}, "
              f"{prov['machine']['torch_threads']} thread(s)",
+             f"- precision: training {_precision(prov['cmt_run']['run'])}; the metrics below "
+             f"{_precision(metrics)}",
              f"- storage: {prov['storage']['total_bytes'] / 1e6:.2f} MB in {len(prov['storage']['files'])} files", "",
              "## Navigator (full splits, greedy, reference R2R metrics, the exported weights)", ""]
     lines += _table(metrics["navigator"], NAV_COLUMNS)

@@ -19,6 +19,7 @@ from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.policy_loader import load_policy
+from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import NavEnv, WorldTables
 from crossmap_ros.train.evaluate import policy_trajectories
@@ -26,10 +27,13 @@ from crossmap_ros.world.r2r import Episode
 
 
 class NavigatorScorer:
-    """One checkpoint on one world (anything with .graphs and .features)."""
+    """One checkpoint on one world (anything with .graphs and .features), its rollouts in
+    `precision` resolved as the navigator resolves it (`self.precision` says what ran)."""
 
-    def __init__(self, world: Any, checkpoint: str | Path, device: str = "cpu", batch_size: int = 64) -> None:
+    def __init__(self, world: Any, checkpoint: str | Path, device: str = "cpu", batch_size: int = 64,
+                 precision: str = "auto") -> None:
         self.world, self.device, self.batch_size = world, torch.device(device), batch_size
+        self.precision = resolve_precision(precision, self.device)
         policy = load_policy(checkpoint, self.device)
         self.model, self.contract = policy.model, policy.contract
         self.env = NavEnv(WorldTables.build(world), self.contract.max_steps, blind=self.contract.blind)
@@ -38,7 +42,8 @@ class NavigatorScorer:
     def trajectories(self, episodes: Sequence[Episode], rows: np.ndarray | None = None) -> list[dict]:
         """R2R-format greedy trajectories of every instruction (or of instruction `rows`)."""
         data = InstructionDataset.build(episodes, self.tokenizer, self.contract.ablation)
-        return policy_trajectories(self.model, self.env, data, self.device, self.batch_size, rows)
+        with autocast(self.precision.used, self.device):
+            return policy_trajectories(self.model, self.env, data, self.device, self.batch_size, rows)
 
     def score(self, episodes: Sequence[Episode], rows: np.ndarray | None = None) -> dict[str, float]:
         """Aggregate reference metrics (SR, SPL, NE, nDTW, ...) of the rollouts."""

@@ -23,7 +23,7 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.policy_loader import load_policy
-from crossmap_ros.model.precision import autocast, grad_scaler
+from crossmap_ros.model.precision import autocast, grad_scaler, resolve_precision
 from crossmap_ros.train import distributed as dist_utils
 from crossmap_ros.train.checkpointing import STATE_FILE, load_state, save_policy, save_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
@@ -98,7 +98,11 @@ class Trainer:
         torch.manual_seed(config.seed * 1000 + 1 + info.rank)  # per-rank dropout streams
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7 + info.rank)
         self.optimizer = config.adam(self.model)
-        self.scaler = grad_scaler(config.precision, device)
+        self.precision = resolve_precision(config.precision, device)
+        """What `config.precision` computes in on this machine (run.json and results.json say it)."""
+        if info.is_main:
+            self.precision.announce()
+        self.scaler = grad_scaler(self.precision.used, device)
         self.update = 0
         self.train_seconds = 0.0
         self.best = -1.0
@@ -135,6 +139,7 @@ class Trainer:
             "model": self.options.model, "ablation": self.options.ablation,
             "world": str(Path(self.options.world).resolve()), "world_size": self.info.world_size,
             "train_config": self.config.to_dict(), "model_config": self.model_config.to_dict(),
+            "precision": self.precision.to_dict(),
         }
         self.folder.write_run(run)
 
@@ -199,7 +204,7 @@ class Trainer:
         rows = epoch_batches(len(data), c.batch_size * info.world_size, self.update, c.seed)
         rows = rows[info.rank * c.batch_size : (info.rank + 1) * c.batch_size]
         phase = "pretrain" if self.update < c.pretrain_updates else "finetune"
-        with autocast(c.precision, self.device):
+        with autocast(self.precision.used, self.device):
             if phase == "pretrain":
                 loss = pretrain_loss(self.model, self.env, data, rows, self.device, c.mask_prob,
                                      c.mask_weight, self.generator)
@@ -220,7 +225,7 @@ class Trainer:
         """Greedy metrics (and trajectories) per split; every rank takes part."""
         out = {}
         for split, split_rows in rows.items():
-            with autocast(self.config.precision, self.device):
+            with autocast(self.precision.used, self.device):
                 trajectories = policy_trajectories(model, self.env, self.data[split], self.device,
                                                    self.config.eval_batch_size, split_rows, self.info)
             summary, _ = score(self.world, split, trajectories)
@@ -256,6 +261,7 @@ class Trainer:
             "best_update": best.train_info["update"],
             "updates": self.update, "train_seconds": round(self.train_seconds, 1),
             "world_size": self.info.world_size, "batch_size": self.config.batch_size,
+            "precision": self.precision.to_dict(),
             "splits": {split: res["metrics"] for split, res in results.items()},
         }
         if self.info.is_main:

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
@@ -21,8 +22,9 @@ class DBTConfig(RunConfig):
     The CMT and the CMS each get an Adam of the shared block (lr, betas, grad_clip: RunConfig).
     """
 
-    BEFORE_FIELD = {"mutual": False, "speaker_rollouts": "dagger", "speaker_min_ndtw": 0.0}
-    """A run started before issue 12's fixes resumes frozen, on DAgger rollouts, goal-only."""
+    BEFORE_FIELD = {"mutual": False, "speaker_rollouts": "dagger", "speaker_min_ndtw": 0.0, "precision": "fp32"}
+    """A run started before issue 12's fixes resumes frozen, on DAgger rollouts, goal-only; one
+    started before the loop had a precision resumes in fp32, as it ran."""
 
     variant: str = "dbt"
     model_size: str = "small"
@@ -79,6 +81,9 @@ class DBTConfig(RunConfig):
     success_radius: float = 3.0
     checkpoint_every: int = 50
     seed: int = 0
+    precision: str = "auto"
+    """Autocast of both models' losses and the CMT's rollouts: `auto` (bf16 only where the hardware
+    has it, model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights, optimizers and losses fp32."""
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -92,6 +97,8 @@ class DBTConfig(RunConfig):
                              f"choose from {SPEAKER_ROLLOUTS}")
         if not 0.0 <= self.speaker_min_ndtw <= 1.0:
             raise ValueError("need 0 <= speaker_min_ndtw <= 1")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
         if not 0.0 < self.human_fraction <= 1.0:
             raise ValueError(f"need 0 < human_fraction <= 1, got {self.human_fraction}")
 

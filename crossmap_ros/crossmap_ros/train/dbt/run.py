@@ -45,6 +45,7 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint, weights_digest
+from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
@@ -111,6 +112,10 @@ class DBTRun:
         self.config, self.resume, self.max_minutes, self.progress = config, resume, max_minutes, progress
         self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "epochs.csv": EPOCH_FIELDS}, "dbt_state.json")
         self.device = torch.device(device)
+        self.precision = resolve_precision(config.precision, self.device)
+        """What `config.precision` computes in here: the CMT's and the CMS's losses and the CMT's
+        rollouts run under its autocast (run.json and results.json record it)."""
+        self.precision.announce()
         setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
         self.world_dir, self.world, self.tables = setup.directory, setup.world, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
@@ -155,7 +160,8 @@ class DBTRun:
         else:
             self.folder.clear()
             self.folder.write_run({"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
-                                   "world": str(self.world_dir.resolve()), "human_data": self.human_data})
+                                   "world": str(self.world_dir.resolve()), "human_data": self.human_data,
+                                   "precision": self.precision.to_dict()})
         logs = self.folder.open_logs()
         self.train_log, self.epoch_log = logs["train.csv"], logs["epochs.csv"]
         finished = self._loop()
@@ -202,6 +208,9 @@ class DBTRun:
         return True
 
     # ----- steps -----------------------------------------------------------------------------
+    def _autocast(self):
+        return autocast(self.precision.used, self.device)
+
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -236,8 +245,8 @@ class DBTRun:
             batches = [b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
                        for b, (_, keep) in zip(whole, parts)]
             total = sum(b.input_ids.shape[0] for b in batches)
-            return sum(speaker_loss(self.speaker, b, mode, self.generator) * (b.input_ids.shape[0] / total)
-                       for b in batches)
+            return sum(speaker_loss(self.speaker, b, mode, self.generator, self.precision.used)
+                       * (b.input_ids.shape[0] / total) for b in batches)
 
         if not c.mutual:
             cmt = self._step(self.cmt_opt, self.cmt, cmt_loss)
@@ -260,8 +269,9 @@ class DBTRun:
         c, train = self.config, self.data["train"]
         rows = self._human_rows(c.batch_size)
         self.cmt.train()
-        loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
-                             self._mask_weight, self.generator)
+        with self._autocast():
+            loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
+                                 self._mask_weight, self.generator)
         if c.variant != "dbt":
             return {"phase": "pretrain", "cmt_loss": f"{self._step(self.cmt_opt, self.cmt, loss):.4f}"}
         rec = path_record(self.tables, train, rows, c.max_steps)
@@ -288,13 +298,14 @@ class DBTRun:
         rows = self._human_rows(n_gt)
         self.cmt.train()
         recipe = {"teacher_weight": c.finetune_teacher_weight, "teacher_mix": c.finetune_teacher_mix}
-        loss, trajectories, rec = finetune_rollout_loss(self.cmt, self.env, train, rows, self.device,
-                                                        self.generator, **recipe)
-        loss = loss * (n_gt / c.batch_size)
-        if syn is not None:
-            syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
-            loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device, self.generator,
-                                        **recipe) * (n_syn / c.batch_size)
+        with self._autocast():
+            loss, trajectories, rec = finetune_rollout_loss(self.cmt, self.env, train, rows, self.device,
+                                                            self.generator, **recipe)
+            loss = loss * (n_gt / c.batch_size)
+            if syn is not None:
+                syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
+                loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device, self.generator,
+                                            **recipe) * (n_syn / c.batch_size)
         goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]
         row: dict[str, Any] = {"phase": "finetune", "synthetic_rows": n_syn,
                                "rollout_success": int(success_mask(self.tables, trajectories, goals,
@@ -320,8 +331,9 @@ class DBTRun:
         if c.speaker_rollouts == "dagger" or c.finetune_teacher_mix == 0:
             return trajectories, rec
         tic = time.perf_counter()
-        own, own_rec = rollout(self.cmt, self.env, self.data["train"], rows, self.device, sample=True,
-                               generator=self.generator, record=True)
+        with self._autocast():
+            own, own_rec = rollout(self.cmt, self.env, self.data["train"], rows, self.device, sample=True,
+                                   generator=self.generator, record=True)
         self.state.speaker_rollout_seconds += time.perf_counter() - tic
         assert own_rec is not None
         return own, own_rec
@@ -380,7 +392,8 @@ class DBTRun:
             rows = epoch_batches(len(train), c.speaker_batch_size, s.speaker_steps, c.seed + 17)
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                                   train, rows, self.device)
-            speaker_update(self.speaker, self.speaker_opt, batch, "causal", self.generator, c.grad_clip)
+            speaker_update(self.speaker, self.speaker_opt, batch, "causal", self.generator, c.grad_clip,
+                           self.precision.used)
             s.speaker_steps += 1  # Speaker-Follower's speaker: causal masking only
             bar.update(1)
         bar.close()
@@ -393,8 +406,9 @@ class DBTRun:
     def _cmt_scores(self, rows: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
         out = {}
         for split, split_rows in rows.items():
-            traj = policy_trajectories(self.cmt, self.env, self.data[split], self.device,
-                                       self.config.batch_size * 2, split_rows)
+            with self._autocast():
+                traj = policy_trajectories(self.cmt, self.env, self.data[split], self.device,
+                                           self.config.batch_size * 2, split_rows)
             out[split] = score(self.world, split, traj)[0]
         return out
 
@@ -438,7 +452,7 @@ class DBTRun:
             "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
             "speaker_rollout_seconds": round(s.speaker_rollout_seconds, 1),
             "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
-            "human_data": self.human_data,
+            "human_data": self.human_data, "precision": self.precision.to_dict(),
             "navigation": self._cmt_scores(rows), "speaker": self._speaker_scores(c.final_paths),
         }
         self.folder.write_results(results)

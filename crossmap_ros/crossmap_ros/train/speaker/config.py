@@ -28,8 +28,9 @@ class SpeakerRunConfig(RunConfig):
     max_steps: int = MAX_STEPS
     checkpoint_every: int = 100
     seed: int = 0
-    precision: str = "bf16"
-    """Autocast precision of the speaker updates (model/precision.py); weights and loss fp32."""
+    precision: str = "auto"
+    """Autocast precision of the speaker updates: `auto` (bf16 only where the hardware has it,
+    model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights and loss fp32."""
 
     def __post_init__(self) -> None:
         if self.features not in FEATURES:

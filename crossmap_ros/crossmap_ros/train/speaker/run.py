@@ -31,6 +31,7 @@ from crossmap_ros.model.checkpoint import (
     weights_digest,
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
+from crossmap_ros.model.precision import resolve_precision
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.data import epoch_batches
@@ -60,6 +61,9 @@ class SpeakerRun:
         self.max_minutes, self.progress = max_minutes, progress
         self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, "speaker_state.json")
         self.device = torch.device(device)
+        self.precision = resolve_precision(config.precision, self.device)
+        """What `config.precision` computes the speaker's updates in here (run.json, results.json)."""
+        self.precision.announce()
         setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
         self.world_dir, self.tables = setup.directory, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
@@ -83,7 +87,7 @@ class SpeakerRun:
             self.folder.clear()
             self.folder.write_run({"speaker_config": self.config.to_dict(), "world": str(self.world_dir.resolve()),
                                    "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
-                                   "cmt_sha256": self.cmt_digest})
+                                   "cmt_sha256": self.cmt_digest, "precision": self.precision.to_dict()})
         logs = self.folder.open_logs()
         self.train_log, self.eval_log = logs["train.csv"], logs["eval.csv"]
         return self._finish() if self._loop() else {}
@@ -101,7 +105,7 @@ class SpeakerRun:
                                   train, rows, self.device)
             mode = mode_for(self.update, bidirectional)
             loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
-                                      c.precision)
+                                  self.precision.used)
             if not np.isfinite(loss):
                 raise FloatingPointError(f"speaker loss is {loss} at update {self.update + 1}; lower --lr")
             self.update += 1
@@ -155,7 +159,8 @@ class SpeakerRun:
         load_weights(best, self.speaker)
         results = {"features": self.config.features, "updates": self.update,
                    "best_update": load_trainer_state(best)["update"],
-                   "train_seconds": round(self.train_seconds, 1), "speaker": self._scores(self.config.final_paths)}
+                   "train_seconds": round(self.train_seconds, 1), "precision": self.precision.to_dict(),
+                   "speaker": self._scores(self.config.final_paths)}
         self.folder.write_results(results)
         return results
 
