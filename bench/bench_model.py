@@ -6,8 +6,11 @@ Paths (all in one process, alternating round by round so each sees the same mach
 - fp32: the CMT's own encoder ([CLS]-only last layer, word queries and memory once per episode,
   padding columns dropped) in fp32;
 - bf16: the same under bf16 autocast (training) or with bf16 weights (robot step), timed only where
-  the CPU has bf16 units (amx_bf16 or avx512_bf16) unless `--emulated-bf16` asks for it anyway.
-`fast` in the JSON is the path `--precision auto` picks on this machine (model/precision.py).
+  the CPU has bf16 units (amx_bf16 or avx512_bf16) unless `--emulated-bf16` asks for it anyway;
+- onnx (robot step): the fp32 step graph in ONNX Runtime (model/onnx_step.py), where installed.
+`fast` in the JSON is what the defaults pick on this machine: `--precision auto` for training
+(model/precision.py), and for the step what `NavigationPolicy.from_checkpoint` (precision and
+runtime auto, as the navigator node runs it) picks for a checkpoint with its step graph.
 
 Training: one pre-training update as the trainer runs it (teacher forcing and path masking in one
 forward, backward, Adam) on random tensors of the embedded world's shapes. Step:
@@ -26,10 +29,10 @@ medians are printed beside them.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import math
 import statistics
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -39,9 +42,12 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from crossmap_ros.model import hardware
+from crossmap_ros.model.checkpoint import save_checkpoint
 from crossmap_ros.model.cmt import CrossMapTransformer, NavBatch
 from crossmap_ros.model.config import CMTConfig
 from crossmap_ros.model.inference import CandidateEdge, NavigationPolicy
+from crossmap_ros.model.onnx_step import export_step_file, runtime_problem
+from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.model.reference import reference_encoder
 from crossmap_ros.train.losses import path_masking_loss
@@ -144,6 +150,22 @@ def time_training(config: CMTConfig, paths: list[str], args: argparse.Namespace)
     return out
 
 
+def train_compute_floor(config: CMTConfig, args: argparse.Namespace) -> dict[str, float]:
+    """FLOPs of one fp32 update of the pruned model (forward and backward), the core's fp32
+    matrix rate at the batch's feed-forward shape, and the episodes/s no fp32 update can beat."""
+    batch, targets = random_batch(args.batch, args.steps, config.view_dim, seed=0)
+    case = TrainingCase(config, "fp32", batch, targets)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        case.update()
+    flops = counter.get_total_flops()
+    shape = (args.batch * args.steps * 37, config.hidden, config.ff_dim)
+    rate = hardware.matmul_gflops("fp32", *shape, seconds=0.5)
+    floor_s = flops / (rate * 1e9)
+    return {"update_gflop": flops / 1e9, "fp32_gflops": rate, "rate_shape_mkn": list(shape),
+            "floor_episodes_per_s": args.batch / floor_s}
+
+
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
@@ -171,14 +193,29 @@ def robot_episode(policy: NavigationPolicy, instruction: str, steps: int, rng: n
     return reset_ms, step_ms
 
 
-def step_policies(model: CrossMapTransformer, paths: list[str]) -> dict[str, NavigationPolicy]:
-    return {path: NavigationPolicy(copy.deepcopy(model), precision="fp32" if path == "reference" else path)
-            for path in paths}
-
-
-def time_robot_step(config: CMTConfig, paths: list[str], args: argparse.Namespace) -> dict[str, dict[str, float]]:
+def step_checkpoint(config: CMTConfig, folder: Path) -> Path:
+    """A checkpoint of a random CMT with its ONNX step graph (when onnxruntime can run it)."""
     torch.manual_seed(0)
-    policies = step_policies(CrossMapTransformer(config, pretrained_words=False), paths)
+    checkpoint = save_checkpoint(folder / config_name(config), CrossMapTransformer(config, pretrained_words=False))
+    if not runtime_problem():
+        export_step_file(load_policy(checkpoint).model, checkpoint)
+    return checkpoint
+
+
+def config_name(config: CMTConfig) -> str:
+    return f"cmt_{config.hidden}"
+
+
+def step_policies(checkpoint: Path, paths: list[str]) -> dict[str, NavigationPolicy]:
+    """One policy per path: reference and fp32 in torch fp32, bf16 in torch bf16, onnx in ONNX Runtime."""
+    settings = {"reference": ("fp32", "torch"), "fp32": ("fp32", "torch"), "bf16": ("bf16", "torch"),
+                "onnx": ("fp32", "onnx")}
+    return {path: NavigationPolicy.from_checkpoint(checkpoint, "cpu", *settings[path]) for path in paths}
+
+
+def time_robot_step(checkpoint: Path, config: CMTConfig, paths: list[str],
+                    args: argparse.Namespace) -> dict[str, dict[str, float]]:
+    policies = step_policies(checkpoint, paths)
     resets: dict[str, list[float]] = {path: [] for path in paths}
     steps: dict[str, list[float]] = {path: [] for path in paths}
     rng = np.random.default_rng(0)
@@ -240,30 +277,43 @@ def main() -> None:
     paths = ["reference", "fp32"]
     if auto.used == "bf16" or args.emulated_bf16:
         paths.append("bf16")
+    step_paths = [*paths, *(["onnx"] if not runtime_problem() else [])]
     setup = {
         "machine": hardware.machine_summary(),
         "auto": auto.to_dict(),
-        "paths": paths,
+        "paths": {"train": paths, "step": step_paths},
+        "onnxruntime": runtime_problem() or "installed",
         "inputs": {"view_dim": view_dim, "batch": args.batch, "steps": args.steps,
                    "candidates": NUM_CANDIDATES, "tokens": TOKENS, "timer": "process CPU time"},
     }
     results: dict[str, dict] = {"train_eps": {}, "train_peak_rss_mib": {}, "step_ms_p50": {},
-                                "step_ms_p95": {}, "reset_ms_p50": {}, "step_floor": {}, "ratios": {}}
+                                "step_ms_p95": {}, "reset_ms_p50": {}, "step_floor": {}, "train_floor": {},
+                                "ratios": {}}
     for name in args.configs:
         config = getattr(CMTConfig, name)(view_dim)
         training = time_training(config, paths, args)
-        step_policy = NavigationPolicy(CrossMapTransformer(config, pretrained_words=False), precision="auto")
-        step_fast = step_policy.precision.used  # auto's robot-step choice: the faster where bf16 units exist
-        robot = time_robot_step(config, paths, args)
+        with tempfile.TemporaryDirectory() as folder:
+            checkpoint = step_checkpoint(config, Path(folder))
+            auto_policy = NavigationPolicy.from_checkpoint(checkpoint)  # what the navigator node runs
+            step_fast = {("fp32", "torch"): "fp32", ("bf16", "torch"): "bf16", ("fp32", "onnx"): "onnx"}[
+                (auto_policy.precision.used, auto_policy.runtime)]
+            robot = time_robot_step(checkpoint, config, step_paths, args)
         floor = step_compute_floor(config)
-        fast = {"train": auto.used, "step": step_fast}
+        train_floor = train_compute_floor(config, args)
+        reference_eps = training["reference"]["episodes_per_s"]
+        results["train_floor"][name] = {
+            **train_floor, "max_ratio_over_reference": train_floor["floor_episodes_per_s"] / reference_eps,
+            "arithmetic": f"{args.batch} episodes / ({train_floor['update_gflop']:.2f} GFLOP / "
+                          f"{train_floor['fp32_gflops']:.1f} GFLOP/s) = {train_floor['floor_episodes_per_s']:.1f} "
+                          f"episodes/s, {train_floor['floor_episodes_per_s'] / reference_eps:.2f}x the reference"}
+        fast = {"train": auto.used, "step": step_fast, "step_reason": auto_policy.runtime_reason}
         results["train_eps"][name] = {"fp32": training["reference"]["episodes_per_s"],
                                       "fast": training[fast["train"]]["episodes_per_s"],
                                       **{f"path_{p}": training[p]["episodes_per_s"] for p in paths}}
         results["train_peak_rss_mib"][name] = {p: training[p]["peak_rss_mib"] for p in paths}
         for key, field in (("step_ms_p50", "p50_ms"), ("step_ms_p95", "p95_ms"), ("reset_ms_p50", "reset_p50_ms")):
             results[key][name] = {"fp32": robot["reference"][field], "fast": robot[fast["step"]][field],
-                                  **{f"path_{p}": robot[p][field] for p in paths}}
+                                  **{f"path_{p}": robot[p][field] for p in step_paths}}
         results["step_floor"][name] = {**floor, "fast_over_floor": robot[fast["step"]]["p50_ms"] / floor["floor_ms"],
                                        "arithmetic": f"{floor['step_mflop']:.1f} MFLOP / {floor['fp32_gflops']:.1f} "
                                                      f"GFLOP/s = {floor['floor_ms']:.2f} ms"}
@@ -280,7 +330,8 @@ def main() -> None:
         }
         if not args.json:
             print(json.dumps({name: {"training": training, "robot_step": robot, "step_floor": results["step_floor"][name],
-                                     "ratios": results["ratios"][name]}}, indent=1), flush=True)
+                                     "train_floor": results["train_floor"][name], "ratios": results["ratios"][name]}},
+                             indent=1), flush=True)
     if args.json:
         print(json.dumps({**setup, **results}, indent=1))
     else:

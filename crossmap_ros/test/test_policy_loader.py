@@ -25,6 +25,7 @@ from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
 from crossmap_ros.train.evaluate import run_agent_eval
+from crossmap_ros.train.scoring import robot_path
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)
@@ -46,23 +47,6 @@ def _checkpoint(directory: Path, ablation: str, max_steps: int = STEPS) -> Path:
         model.stop.fill_(-10.0)
     save_policy(directory, model, {"update": 7, "ablation": ablation, "max_steps": max_steps})
     return directory
-
-
-def _robot_path(policy: NavigationPolicy, tables: WorldTables, item) -> list[str]:
-    """Walk the grid world with the robot's policy: the panorama and edges of each node it reaches."""
-    ep = item.episode
-    node, heading, path = tables.index[(ep.scan, ep.path[0])], float(ep.heading), [ep.path[0]]
-    policy.reset(item.instruction)
-    while True:
-        slots = np.flatnonzero(tables.cand_mask[node])
-        edges = [CandidateEdge(tables.keys[tables.cand_target[node, s]][1], float(tables.cand_heading[node, s]),
-                               float(tables.cand_elevation[node, s]), float(tables.cand_distance[node, s]))
-                 for s in slots]
-        decision = policy.step(tables.panoramas(np.array([node]))[0], heading, edges)
-        if decision.stop:
-            return path
-        node, heading = int(tables.cand_target[node, slots[decision.index - 1]]), decision.heading
-        path.append(decision.target_id)
 
 
 def test_loader_returns_the_contract(tmp_path: Path) -> None:
@@ -125,8 +109,8 @@ def test_robot_and_eval_take_the_same_paths(tmp_path: Path, world_dir: Path, abl
     world = World.load(world_dir)
     tables = WorldTables.build(world)
     items = InstructionDataset.build(world.split(SPLIT), policy.tokenizer).items
-    robot = {item.instr_id: _robot_path(policy, tables, item) for item in items}
+    robot = {item.instr_id: robot_path(policy, tables, item) for item in items}
     assert robot == evaluated
     assert {len(path) - 1 for path in robot.values()} == {STEPS}  # not the model's max_actions (20)
     unablated = NavigationPolicy(policy.model, contract=InferenceContract(max_steps=STEPS))
-    assert {item.instr_id: _robot_path(unablated, tables, item) for item in items} != evaluated
+    assert {item.instr_id: robot_path(unablated, tables, item) for item in items} != evaluated

@@ -90,7 +90,7 @@ def test_robot_policy_auto_times_both_where_bf16_units_exist(monkeypatch: pytest
     _fake_cpu(monkeypatch, AMX_XEON)
     policy = NavigationPolicy(_tiny_policy_model())
     assert policy.precision.used in ("fp32", "bf16")
-    assert "batch-1 step measured fp32" in policy.precision.reason and " bf16 " in policy.precision.reason
+    assert "measured fp32 torch" in policy.precision.reason and ", bf16 torch" in policy.precision.reason
     assert policy.dtype == {"fp32": torch.float32, "bf16": torch.bfloat16}[policy.precision.used]
     assert all(p.dtype == policy.dtype for p in policy.model.parameters() if p.is_floating_point())
     assert policy.probe_step_ms() > 0  # the chosen model still steps

@@ -77,3 +77,65 @@ def test_shipped_model_keeps_its_success_rate(shipped: Path, card: dict, world_d
         "changed under it (retrain and re-export, or fix the regression)")
     describer = PathDescriber.from_checkpoints(shipped / "cmt", shipped / "speaker")  # the pair still ties
     assert describer.describe(world, episodes[0].scan, episodes[0].path).strip()
+
+
+class _Recorder:
+    """A policy that remembers every episode's instruction, step inputs and decisions."""
+
+    def __init__(self, policy) -> None:
+        self.policy, self.tokenizer, self.episodes = policy, policy.tokenizer, []
+
+    def reset(self, instruction: str):
+        self.episodes.append((instruction, []))
+        return self.policy.reset(instruction)
+
+    def step(self, panorama, heading, edges):
+        decision = self.policy.step(panorama, heading, edges)
+        self.episodes[-1][1].append(((panorama, heading, edges), decision))
+        return decision
+
+
+def test_the_shipped_onnx_step_equals_torch_on_recorded_episodes(shipped: Path, world_dir: Path) -> None:
+    """The navigator's default runtime where onnxruntime is installed (model/onnx_step.py)."""
+    pytest.importorskip("onnxruntime", reason="onnxruntime is not installed (requirements/python.txt has it)")
+    from crossmap_ros.model.inference import NavigationPolicy
+    from crossmap_ros.train.data import InstructionDataset
+    from crossmap_ros.train.env import WorldTables
+    from crossmap_ros.train.scoring import robot_path
+    from crossmap_ros.world.world import World
+
+    world = World.load(world_dir)
+    recorder = _Recorder(NavigationPolicy.from_checkpoint(shipped / "cmt", precision="fp32", runtime="torch"))
+    tables = WorldTables.build(world)
+    items = InstructionDataset.build(world.split(STALE_CHECK_SPLIT), recorder.tokenizer).items[:40]
+    for item in items:
+        robot_path(recorder, tables, item)
+    onnx = NavigationPolicy.from_checkpoint(shipped / "cmt", runtime="onnx")
+    steps = 0
+    for instruction, recorded in recorder.episodes:
+        onnx.reset(instruction)
+        for inputs, decision in recorded:
+            replayed = onnx.step(*inputs)
+            assert replayed.index == decision.index
+            worst = max(abs(replayed.probabilities[k] - p) for k, p in decision.probabilities.items())
+            assert worst <= 1e-4, f"{instruction!r}: probabilities differ by {worst:.2e}"
+            steps += 1
+    assert steps >= 3 * len(items)
+
+
+def test_the_navigator_as_it_runs_keeps_the_success_rate(shipped: Path, card: dict, world_dir: Path) -> None:
+    """The stale check through the robot's own step and defaults (precision and runtime auto)."""
+    from crossmap_ros.model.inference import NavigationPolicy
+    from crossmap_ros.train.scoring import robot_score
+    from crossmap_ros.world.world import World
+
+    world = World.load(world_dir)
+    episodes = world.split(STALE_CHECK_SPLIT)
+    rows = stale_check_rows(sum(len(ep.instructions) for ep in episodes))
+    policy = NavigationPolicy.from_checkpoint(shipped / "cmt")
+    scores = robot_score(policy, world, episodes, rows)
+    recorded = card["metrics"]["stale_check"]["SR"]
+    assert scores["count"] == len(rows)
+    assert scores["SR"] >= recorded - TOLERANCE, (
+        f"the navigator ({policy.precision.used}, {policy.runtime}) scores SR {scores['SR']:.3f} on the fixed "
+        f"subset, {recorded:.3f} when exported")

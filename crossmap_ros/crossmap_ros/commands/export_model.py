@@ -10,6 +10,11 @@ word table: model/export.py), then measures the exported pair on the full val sp
 OUT/metrics.json and the model card OUT/MODEL.md (train/model_card.py). --command gives the
 training commands for the card (repeatable); --commit the commit they ran at (default: HEAD).
 OUT is replaced only when everything succeeded.
+
+  crossmap export-model --step-graph --checkpoint DIR
+
+writes only DIR/step.onnx, the CMT's robot step for ONNX Runtime (model/onnx_step.py), for any
+CMT checkpoint; the navigator then runs the faster of it and torch.
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", type=Path, required=True, help="CMT checkpoint folder (a run's best/)")
     parser.add_argument("--speaker", type=Path, help="speaker checkpoint folder (default CHECKPOINT/speaker)")
-    parser.add_argument("--world", type=Path, required=True, help="the world the card's metrics are measured on")
-    parser.add_argument("--out", type=Path, required=True, help="folder to write (cmt/, speaker/, MODEL.md)")
+    parser.add_argument("--step-graph", action="store_true",
+                        help="only write CHECKPOINT/step.onnx (the robot step for ONNX Runtime); no --world or --out")
+    parser.add_argument("--world", type=Path, help="the world the card's metrics are measured on")
+    parser.add_argument("--out", type=Path, help="folder to write (cmt/, speaker/, MODEL.md)")
     parser.add_argument("--dtype", default="float16", choices=("float16", "float32"), help="weight storage")
     parser.add_argument("--command", action="append", default=[], dest="commands",
                         help="a command that trained the model, for the card (repeatable)")
@@ -37,6 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.step_graph:
+        return write_step_graph(args.checkpoint)
+    if args.world is None or args.out is None:
+        raise ValueError("export-model needs --world and --out (or --step-graph)")
     from crossmap_ros.model.export import export_pair
     from crossmap_ros.outputs import atomic_dir, check_output_dir
     from crossmap_ros.train.model_card import measure, provenance, render_card
@@ -55,4 +66,14 @@ def run(args: argparse.Namespace) -> int:
         (tmp / "metrics.json").write_text(json.dumps({"provenance": prov, "metrics": metrics}, indent=1) + "\n")
         (tmp / "MODEL.md").write_text(render_card(prov, metrics))
     print(f"[export] wrote {args.out}: cmt/, speaker/, metrics.json, MODEL.md")
+    return 0
+
+
+def write_step_graph(checkpoint: Path) -> int:
+    """CHECKPOINT/step.onnx for the CMT in CHECKPOINT."""
+    from crossmap_ros.model.checkpoint import load_model
+    from crossmap_ros.model.onnx_step import export_step_file
+
+    path = export_step_file(load_model(checkpoint), checkpoint)
+    print(f"[export] wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return 0

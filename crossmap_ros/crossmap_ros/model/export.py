@@ -1,7 +1,8 @@
 """Write a trained CMT and its speaker as the compact pair that ships (model/compact.py, model/shipped.py).
 
 OUT/cmt/      config.json (+ "storage"), model.safetensors without the frozen word table,
-              trainer_state.json as training wrote it (ablation, max_steps, metrics)
+              trainer_state.json as training wrote it (ablation, max_steps, metrics), and step.onnx,
+              the robot step for ONNX Runtime made from the exported weights (model/onnx_step.py)
 OUT/speaker/  the same for the speaker; its trainer_state's cmt_sha256 is the digest of OUT/cmt's
               weights file, so the describer's check ties the pair together exactly as before
 Both are reloaded and compared with the originals before the call returns.
@@ -20,6 +21,7 @@ from torch import nn
 from .checkpoint import CheckpointError, load_model, load_trainer_state, save_checkpoint, weights_digest
 from .cmt import CrossMapTransformer
 from .compact import compact_state
+from .onnx_step import export_step_file
 from .speaker import CrossMapSpeaker
 
 MAX_REL_DIFF = {"float32": 0.0, "float16": 1e-3}
@@ -73,4 +75,5 @@ def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float
     speaker_out = write_compact(Path(out) / "speaker", speaker, speaker_state, dtype)
     _check_roundtrip(cmt, cmt_out, dtype)
     _check_roundtrip(speaker, speaker_out, dtype)
+    export_step_file(load_model(cmt_out), cmt_out)  # from the weights as stored, so it matches what loads
     return cmt_out, speaker_out

@@ -27,6 +27,10 @@ from .policy_loader import load_policy
 from .precision import PrecisionChoice, dtype_of, resolve_precision
 
 
+RUNTIMES = ("auto", "torch", "onnx")
+"""Where the batch-1 step runs: ONNX Runtime (model/onnx_step.py) or torch; auto: the faster here."""
+
+
 @dataclass(frozen=True)
 class CandidateEdge:
     target_id: str
@@ -61,42 +65,87 @@ class NavigationPolicy:
 
     def __init__(
         self, model: NavigationModel, device: str | torch.device = "cpu", precision: str = "auto",
-        contract: InferenceContract | None = None,
+        contract: InferenceContract | None = None, runtime: str = "auto", checkpoint: str | Path | None = None,
     ) -> None:
         """`precision` bf16 (or fp16 on CUDA) converts the weights themselves: at batch 1 an
         autocast region would re-cast every weight at every step. The model is moved here, once.
-        `auto` is fp32 on a CPU without bf16 units; where the hardware has bf16, it times a few
-        steps in both and keeps the faster, since at batch 1 the step is often not bound by matrix
-        products (`self.precision` says what was chosen and why).
-        Without a `contract`, the one of a checkpoint without training info (model/contract.py)."""
+        `runtime` runs the step in torch or in ONNX Runtime (model/onnx_step.py: a fp32 CMT on the
+        CPU, from the `step.onnx` beside `checkpoint`'s weights that `crossmap export-model` writes).
+        `auto` (both): every candidate that can win here (fp32 torch; bf16 torch where the CPU has
+        bf16 units; ONNX Runtime where it is installed and a step graph of these weights exists) is
+        timed on a few steps and the fastest kept, since at batch 1 the step is bound by operator
+        overhead more than by arithmetic. `self.precision` and `self.runtime_reason` say what was
+        chosen and why. Without a `contract`, the one of a checkpoint without training info."""
+        if runtime not in RUNTIMES:
+            raise ValueError(f"unknown runtime {runtime!r}; choose from {RUNTIMES}")
         choice = resolve_precision(precision, device)
         self.device = torch.device(device)
         self.config = model.config
         self.contract = contract or InferenceContract.of(self.config, {})
         self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
+        self._checkpoint = None if checkpoint is None else Path(checkpoint)
         self._text = None
         self._cache = None
         self._action = None
         self._finished = True
-        if choice.requested == "auto" and choice.used != "fp32":
-            choice = self._faster_of(model, choice)
+        candidates, self.runtime_reason = self._candidates(model, choice, runtime)
+        if len(candidates) > 1:
+            candidates, choice = self._fastest(model, candidates, choice)
         self.precision: PrecisionChoice = choice
-        self._use(model, choice.used)
+        self.runtime = candidates[0][1]
+        self._use(model, *candidates[0])
 
-    def _use(self, model: NavigationModel, precision: str) -> None:
+    def _candidates(self, model: NavigationModel, choice: PrecisionChoice,
+                    runtime: str) -> tuple[list[tuple[str, str]], str]:
+        """(precision, runtime) pairs worth timing here, and why ONNX Runtime is or is not one."""
+        precisions = [choice.used] if choice.requested != "auto" or choice.used == "fp32" else ["fp32", choice.used]
+        onnx_unusable = self._onnx_problem(model, precisions)
+        if runtime == "onnx":
+            if onnx_unusable:
+                raise ValueError(f"runtime onnx: {onnx_unusable}")
+            return [("fp32", "onnx")], "runtime onnx: asked for"
+        if runtime == "torch":
+            return [(p, "torch") for p in precisions], "runtime torch: asked for"
+        pairs = [(p, "torch") for p in precisions]
+        if onnx_unusable:
+            return pairs, f"runtime auto: torch ({onnx_unusable})"
+        return [*pairs, ("fp32", "onnx")], "runtime auto: the faster of torch and onnx"
+
+    def _onnx_problem(self, model: NavigationModel, precisions: list[str]) -> str:
+        from .cmt import CrossMapTransformer
+        from .onnx_step import STEP_FILE, runtime_problem
+
+        if not isinstance(model, CrossMapTransformer):
+            return f"only the CMT's step is exported, not {type(model).__name__}'s"
+        if self.device.type != "cpu" or "fp32" not in precisions:
+            return "the step graph is fp32 on the CPU"
+        if self._checkpoint is None or not (self._checkpoint / STEP_FILE).is_file():
+            return f"no {STEP_FILE} beside the weights (crossmap export-model writes one)"
+        return runtime_problem()
+
+    def _use(self, model: NavigationModel, precision: str, runtime: str) -> None:
         self.dtype = dtype_of(precision)
         self.model = model.to(self.device, self.dtype).eval()
+        self._model_step = self.model.step
+        if runtime == "onnx":
+            from .onnx_step import OnnxStep
 
-    def _faster_of(self, model: NavigationModel, choice: PrecisionChoice) -> PrecisionChoice:
-        """`choice` or fp32, whichever runs the robot step faster here (median of a few steps)."""
+            self._model_step = OnnxStep.beside(self._checkpoint, self.model)
+
+    def _fastest(self, model: NavigationModel, candidates: list[tuple[str, str]],
+                 choice: PrecisionChoice) -> tuple[list[tuple[str, str]], PrecisionChoice]:
+        """`candidates` fastest first, by the median of a few timed steps on this machine."""
         medians = {}
-        for precision in ("fp32", choice.used):
-            self._use(copy.deepcopy(model), precision)
-            medians[precision] = self.probe_step_ms()
-        used = min(medians, key=medians.get)
-        timing = ", ".join(f"{p} {ms:.2f} ms" for p, ms in medians.items())
-        return PrecisionChoice("auto", used, f"{choice.reason}; batch-1 step measured {timing} -> {used}",
-                               cpu=choice.cpu)
+        for candidate in candidates:
+            self._use(copy.deepcopy(model), *candidate)
+            medians[candidate] = self.probe_step_ms()
+        ranked = sorted(candidates, key=medians.get)
+        timing = ", ".join(f"{p} {r} {ms:.2f} ms" for (p, r), ms in medians.items())
+        self.runtime_reason += f"; batch-1 step measured {timing} -> {ranked[0][1]}"
+        if len({p for p, _ in candidates}) > 1:
+            choice = PrecisionChoice("auto", ranked[0][0], f"{choice.reason}; measured {timing} -> {ranked[0][0]}",
+                                     cpu=choice.cpu)
+        return ranked, choice
 
     def probe_step_ms(self, steps: int = 6, rounds: int = 2) -> float:
         """Median CPU milliseconds of one step on random panoramas and four edges (ends the episode)."""
@@ -117,11 +166,11 @@ class NavigationPolicy:
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "auto"
+        cls, path: str | Path, device: str | torch.device = "cpu", precision: str = "auto", runtime: str = "auto"
     ) -> NavigationPolicy:
         """Load on the CPU (load_policy); __init__ moves it to `device` in `precision` in one step."""
         loaded = load_policy(path)
-        return cls(loaded.model, device, precision, loaded.contract)
+        return cls(loaded.model, device, precision, loaded.contract, runtime, checkpoint=path)
 
     @property
     def steps_taken(self) -> int:
@@ -184,7 +233,7 @@ class NavigationPolicy:
             robot_heading, edge_heading, edge_elevation, [e.distance for e in edges]
         )
         feats, angles = self._tensor(cand_feats), self._tensor(cand_angles)
-        logits, _, self._cache = self.model.step(
+        logits, _, self._cache = self._model_step(
             self._text,
             self._tensor(pano),
             self._tensor(view_angle_features(robot_heading)),

@@ -123,6 +123,13 @@ def precision_problem(precision: str, device: str) -> str:
     return ""
 
 
+def runtime_problem(runtime: str) -> str:
+    """Why the navigator cannot take `runtime` ("" when it can), before any model is loaded."""
+    from crossmap_ros.model.inference import RUNTIMES
+
+    return "" if runtime in RUNTIMES else f"parameter 'runtime': unknown runtime {runtime!r}; choose from {RUNTIMES}"
+
+
 def device_problem(device: str) -> str:
     """Why torch cannot run on `device` ("" when it can): checked before any model is loaded."""
     import torch

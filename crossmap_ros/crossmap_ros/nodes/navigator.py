@@ -59,6 +59,7 @@ from crossmap_ros.nodes.common import (
     device_problem,
     follow_parameters,
     precision_problem,
+    runtime_problem,
     r2r_heading,
     ros_yaw,
     spin_nodes,
@@ -159,6 +160,10 @@ class Navigator(Node):
             self, "precision", "auto", "Compute precision of the policy: auto (fp32 on a CPU without bf16 "
             "units; where the hardware has bf16, the faster of the two on a few timed steps), fp32, bf16, "
             "fp16 (CUDA only). The startup log says what was used and why.", read_only=True)
+        self._runtime = declare(
+            self, "runtime", "auto", "Where the step runs: auto (the faster of torch and ONNX Runtime on a few "
+            "timed steps, when onnxruntime is installed and the checkpoint has its step.onnx), torch, onnx. "
+            "The startup log says what was used and why.", read_only=True)
         threads = declare(self, "torch_threads", 1, "Torch CPU threads for inference (0: torch's default).",
                           read_only=True, limits=(0, 256))
         self._max_steps = declare(self, "max_steps", MAX_STEPS, "Step limit per instruction when a goal gives 0.",
@@ -179,7 +184,8 @@ class Navigator(Node):
             self, "feature_limit", 1000.0, "Largest magnitude a panorama feature may have; a panorama "
             "with a larger value is rejected as corrupt or spoofed (real features are O(1) to O(10)).",
             read_only=True, limits=(1e-6, 1e30))
-        problem = device_problem(self._device) or precision_problem(self._precision, self._device)
+        problem = (device_problem(self._device) or precision_problem(self._precision, self._device)
+                   or runtime_problem(self._runtime))
         if problem:
             raise StartupError(f"navigator: {problem}")
 
@@ -222,6 +228,7 @@ class Navigator(Node):
             self.get_logger().info(
                 f"policy from {self._checkpoint} on {self._device} (view_dim {self._view_dim}); "
                 f"precision {self._policy.precision.used} ({self._policy.precision.reason}); "
+                f"step in {self._policy.runtime} ({self._policy.runtime_reason}); "
                 f"edges via {edges_service}"
             )
             if self._policy.precision.warning:
@@ -239,7 +246,8 @@ class Navigator(Node):
                 self._checkpoint = str(default_checkpoint())
             if threads > 0:
                 torch.set_num_threads(threads)
-            return NavigationPolicy.from_checkpoint(self._checkpoint, self._device, self._precision), ""
+            policy = NavigationPolicy.from_checkpoint(self._checkpoint, self._device, self._precision, self._runtime)
+            return policy, ""
         except Exception as error:  # any unreadable checkpoint: the node serves and says why
             message = f"cannot load checkpoint {self._checkpoint or '(shipped model)'}: {error}"
         self.get_logger().error(message)
