@@ -1,7 +1,7 @@
 """What this machine's processor can do, read once: the facts that decide the compute precision.
 
 bf16 is fast only on CPUs with bf16 units (Intel AMX-BF16 or AVX512-BF16); elsewhere (AMD Zen 3,
-most laptops and robot computers, Intel Ice Lake) PyTorch emulates it and training ran 5-9x slower
+most laptops and robot computers, Intel Ice Lake) PyTorch emulates it and training ran 2-7x slower
 than fp32 (docs/RESULTS.md). The flags come from /proc/cpuinfo and, where that cannot be read
 (macOS, containers hiding it), from torch's own capability query.
 """

@@ -4,7 +4,7 @@ Autocast keeps the master weights, the optimizer state and the loss in fp32 and 
 products in the low precision. That pays only where the hardware has it: bf16 on CPUs with AMX-BF16
 or AVX512-BF16 units (2-2.3x the fp32 training throughput measured on such a Xeon), on CUDA what
 the GPU supports (fp16 needs the loss scaler that `grad_scaler` returns). On every other CPU bf16
-is emulated and 5-9x slower than fp32, so `auto`, the default everywhere, picks by the hardware
+is emulated and training ran 2-7x slower than fp32, so `auto`, the default everywhere, picks by the hardware
 (`resolve_precision`), and every run records what it used and why.
 """
 
@@ -93,7 +93,7 @@ def _emulated_bf16_warning() -> str:
     fp32, bf16 = hardware.matmul_gflops("fp32", seconds=0.05), hardware.matmul_gflops("bf16", seconds=0.05)
     return (f"bf16 on this CPU ({hardware.cpu_model_and_flags()[0]}) is emulated: it has no amx_bf16 or "
             f"avx512_bf16 units. A 256x384x384 matrix product measured {bf16:.0f} GFLOP/s in bf16 against "
-            f"{fp32:.0f} in fp32 ({fp32 / max(bf16, 1e-9):.1f}x slower), and whole training updates ran 5-9x "
+            f"{fp32:.0f} in fp32 ({fp32 / max(bf16, 1e-9):.1f}x slower), and whole training updates ran 2-7x "
             f"slower (docs/RESULTS.md); --precision auto picks fp32 here")
 
 
