@@ -248,12 +248,22 @@ def _run_nodes(world_dir: Path, cmt_dir: Path, speaker_dir: Path, episodes: Sequ
                 tic = time.monotonic()
                 _wait_ready(client, processes, ServerUnavailable)
                 print(f"[demo] nodes ready in {time.monotonic() - tic:.0f} s", flush=True)
+                print(f"[demo] navigator: {_policy_line(logs / 'navigator.log')}", flush=True)
             except ServerUnavailable as error:
                 raise DemoError(f"{error}\n{_dead_nodes(processes)}") from None
             return [_run_episode(client, world, episode, i + 1) for i, episode in enumerate(episodes)]
     finally:
         for process in processes:
             process.stop()
+
+
+def _policy_line(log: Path) -> str:
+    """What the navigator said it runs (precision, runtime and why), from its startup line."""
+    text = log.read_text(errors="replace") if log.is_file() else ""
+    for line in text.splitlines():
+        if "policy from " in line and "precision " in line:
+            return line[line.index("precision "):]
+    return f"(no policy line in {log})"
 
 
 def _wait_ready(client: Any, processes: Sequence[Any], unavailable: type[Exception], timeout_s: float = 180) -> None:
