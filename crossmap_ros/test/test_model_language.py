@@ -48,3 +48,18 @@ def test_minilm_embeddings_initialise_and_project() -> None:
     emb = SubwordEmbedding(30522, 384, 128, 42, 0.0, pretrained=True, freeze=True)
     assert torch.equal(emb.word.weight, w["word"]) and not emb.word.weight.requires_grad
     assert emb(torch.tensor([[101, 2000, 102]])).shape == (1, 3, 128)
+
+
+@pytest.mark.parametrize("invisible", ["\ufe0f\ufe0e", "\u0300\u034f", "\u180b\u17b4", "\u3164", "\u115f\uffa0",
+                                       "\u2800 \u2800", "\u0300 \u3164"])
+def test_an_instruction_of_invisible_characters_has_no_words(tok: InstructionTokenizer, invisible: str) -> None:
+    """Nonspacing marks vanish in the tokenizer and invisible letters become [UNK] alone: refused."""
+    with pytest.raises(ValueError, match="no word the tokenizer can read"):
+        tok.subwords(invisible)
+    with pytest.raises(ValueError, match="instruction 0 has no word"):
+        tok.encode(invisible)
+
+
+def test_invisible_characters_beside_words_are_accepted(tok: InstructionTokenizer) -> None:
+    ids = tok.subwords("go to the kitchen \u3164\u0300")
+    assert tok.decode(ids) == "go to the kitchen" and ids[-1] == tok._tok.unk_token_id

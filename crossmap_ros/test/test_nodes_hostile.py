@@ -117,6 +117,20 @@ def test_invisible_instruction_is_empty_and_preempts_nothing(at_start, client) -
     assert client.result(handle).reason == Result.REASON_CANCELED  # not PREEMPTED
 
 
+@pytest.mark.parametrize("invisible", ["\ufe0f\ufe0e\u0300\u034f\u180b\u17b4", "\u3164\u115f\uffa0\u2800"])
+def test_instruction_the_tokenizer_cannot_read_preempts_nothing(at_start, client, invisible: str) -> None:
+    """Nonspacing marks (no tokens) and invisible letters ([UNK] alone) pass the character rule."""
+    handle, _first = _running(client, max_steps=3)
+    log = at_start["nav"].log_text
+    before = log().count("no word the tokenizer can read")
+    assert not client.send_goal(invisible).accepted
+    client.publish_instruction(invisible)
+    assert wait_until(lambda: log().count("no word the tokenizer can read") == before + 2), log()[-2000:]
+    assert "/nav_instruction ignored: instruction has no word" in log()
+    client.cancel(handle)
+    assert client.result(handle).reason == Result.REASON_CANCELED  # not PREEMPTED
+
+
 def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     huge = "walk past the sofa " * 55_000  # about 1 MB
     result = client.follow(huge, max_steps=1)

@@ -17,8 +17,8 @@ and a step blocks on service answers that the executor's threads deliver).
 Pre-emption rule: the newest valid instruction wins. A new goal or /nav_instruction message ends
 the running one at its next step boundary (a waypoint already sent is driven to its node first),
 with reason PREEMPTED; a queued instruction that never started is replaced the same way. Invalid
-instructions (empty once whitespace, control and zero-width characters are gone) are rejected
-and pre-empt nothing. Cancel also takes effect at the next step boundary.
+instructions (empty once whitespace, control and zero-width characters are gone, or with no
+word the policy's tokenizer can read) are rejected and pre-empt nothing. Cancel also takes effect at the next step boundary.
 """
 
 from __future__ import annotations
@@ -271,16 +271,34 @@ class Navigator(Node):
 
     def _on_instruction(self, msg: String) -> None:
         instruction = read_instruction(msg.data)
-        if not instruction:
-            self.get_logger().error(f"/nav_instruction ignored: {_EMPTY} {for_log(msg.data)}")
+        refusal = self._refusal(instruction, msg.data)
+        if refusal:
+            self.get_logger().error(f"/nav_instruction ignored: {refusal}")
             return
         self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps))
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
-        if not read_instruction(goal.instruction):
-            self.get_logger().error(f"goal rejected: {_EMPTY} {for_log(goal.instruction)}")
+        refusal = self._refusal(read_instruction(goal.instruction), goal.instruction)
+        if refusal:
+            self.get_logger().error(f"goal rejected: {refusal}")
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
+
+    def _refusal(self, instruction: str, raw: str) -> str:
+        """Why an instruction is refused before it pre-empts anything ("" to accept it).
+
+        Decided from the policy's own tokenizer: text that survives the character rule can still
+        leave nothing but [UNK] or nothing at all (nonspacing marks, invisible letters).
+        """
+        if not instruction:
+            return f"{_EMPTY} {for_log(raw)}"
+        if self._policy is None:
+            return ""  # accepted, and answered with the reason the policy is missing
+        try:
+            self._policy.tokenizer.subwords(instruction)
+        except ValueError as error:
+            return f"{str(error).partition(':')[0]}: {for_log(raw)}"  # the reason, then the text cut
+        return ""
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
         """Queue the goal as a run and block this executor thread until the worker has ended it."""
