@@ -1,7 +1,13 @@
 """Checkpoints as safetensors + JSON only (no pickle, no torch.load), for models and for resume.
 
-<dir>/config.json          {"format_version", "model_kind", "config", "view_dim", "tokenizer", "versions"}
+<dir>/config.json          {"format_version", "model_kind", "config", "view_dim", "tokenizer", "versions",
+                            "weights_sha256"}
 <dir>/model.safetensors    the model's state_dict
+
+Loading refuses, naming the file, weights whose sha256 differs from config.json's (bit rot, a
+swapped or edited file; checkpoints written before the digest existed have none and skip this),
+non-finite weights, and a config whose tensor shapes differ from the file's header: checked on
+the meta device before the model is built, so an absurd config is refused instead of allocated.
 <dir>/optimizer.safetensors + optimizer.json   optional: optimizer state tensors / everything else
 <dir>/trainer_state.json   optional: whatever the trainer needs to resume (epoch, step, rng...)
 """
@@ -16,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
@@ -73,6 +79,7 @@ def save_checkpoint(
     }
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     _save_tensors(state, directory / "model.safetensors")
+    meta["weights_sha256"] = weights_digest(directory)
     write_text_atomic(directory / "config.json", json.dumps(meta, indent=2) + "\n")
     if optimizer is not None:
         tensors, rest = _flatten_optimizer(optimizer.state_dict())
@@ -155,10 +162,21 @@ def read_config(directory: str | Path) -> tuple[str, Any, dict[str, Any]]:
 
 
 def load_model(directory: str | Path, device: str | torch.device = "cpu") -> nn.Module:
-    """Build the model from config.json and load model.safetensors; returned in eval mode."""
+    """Build the model from config.json and load model.safetensors; returned in eval mode.
+
+    The config's tensor shapes are checked against the weights file's header first, on a model
+    built on the meta device (no memory), so a config that does not fit is refused by name.
+    """
     directory = Path(directory)
     kind, config, meta = read_config(directory)
-    model = MODEL_KINDS[kind].model_class(config, pretrained_words=False)
+    model_class = MODEL_KINDS[kind].model_class
+    try:
+        with torch.device("meta"):
+            skeleton = model_class(config, pretrained_words=False)
+    except (ValueError, TypeError, RuntimeError) as err:
+        raise CheckpointError(f"{directory / 'config.json'}: bad config: cannot build the model: {err}") from None
+    _check_header(skeleton, directory, meta)
+    model = model_class(config, pretrained_words=False)
     return _fill(model, directory, meta).to(device).eval()
 
 
@@ -169,32 +187,59 @@ def load_weights(directory: str | Path, model: nn.Module) -> nn.Module:
     kind, _, meta = read_config(directory)
     if kind != model_kind(model):
         raise CheckpointError(f"{directory}: holds a {kind!r} model, not a {model_kind(model)!r} one")
+    _check_header(model, directory, meta)
     return _fill(model, directory, meta)
 
 
 def _fill(model: nn.Module, directory: Path, meta: dict[str, Any]) -> nn.Module:
     """model.safetensors of `directory` (config.json already read as `meta`) into `model`."""
-    weights = _load_tensors(directory / "model.safetensors")
+    path = directory / "model.safetensors"
+    _check_digest(path, meta)
+    weights = _load_tensors(path)
     weights = restore_weights(meta, weights, str(directory))  # compact (shipped) checkpoints
-    _check_weights(model, weights, directory)
+    _check_shapes({name: tuple(t.shape) for name, t in model.state_dict().items()},
+                  {name: tuple(t.shape) for name, t in weights.items()}, directory)
+    for name, tensor in weights.items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise CheckpointError(f"{path}: tensor {name!r} holds NaN or inf weights (a diverged or corrupt model)")
     model.load_state_dict(weights, strict=True)
     return model
 
 
-def _check_weights(model: nn.Module, weights: dict[str, torch.Tensor], directory: Path) -> None:
-    expected = model.state_dict()
-    for name, tensor in expected.items():
-        if name not in weights:
-            raise CheckpointError(
-                f"{directory}: weights lack tensor {name!r} (config expects {tuple(tensor.shape)})"
-            )
-        if weights[name].shape != tensor.shape:
+def _check_digest(path: Path, meta: dict[str, Any]) -> None:
+    expected = meta.get("weights_sha256")
+    if expected is not None and expected != weights_digest(path.parent):
+        raise CheckpointError(f"{path}: sha256 differs from the weights_sha256 in config.json "
+                              "(the file was changed or corrupted after it was saved)")
+
+
+def _check_header(model: nn.Module, directory: Path, meta: dict[str, Any]) -> None:
+    """The weights file's header (names and shapes, no data read) against the model's tensors."""
+    path = _require(directory / "model.safetensors")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            found = {name: tuple(f.get_slice(name).get_shape()) for name in f.keys()}
+    except SafetensorError as err:
+        raise CheckpointError(f"{path}: not a valid safetensors file (truncated or corrupt?): {err}") from None
+    except OSError as err:
+        raise _unreadable(path, err) from None
+    expected = {name: tuple(t.shape) for name, t in model.state_dict().items()}
+    for name in meta.get("storage", {}).get("rebuilt", {}):  # compact checkpoints rebuild these
+        if name in expected:
+            found.setdefault(name, expected[name])
+    _check_shapes(expected, found, directory)
+
+
+def _check_shapes(expected: dict[str, tuple[int, ...]], found: dict[str, tuple[int, ...]], directory: Path) -> None:
+    for name, shape in expected.items():
+        if name not in found:
+            raise CheckpointError(f"{directory}: weights lack tensor {name!r} (config expects {shape})")
+        if found[name] != shape:
             raise CheckpointError(
                 f"{directory}: config does not match weights: tensor {name!r} has shape "
-                f"{tuple(weights[name].shape)} in model.safetensors, config expects "
-                f"{tuple(tensor.shape)}"
+                f"{found[name]} in model.safetensors, config expects {shape}"
             )
-    extra = sorted(set(weights) - set(expected))
+    extra = sorted(set(found) - set(expected))
     if extra:
         raise CheckpointError(f"{directory}: weights have unexpected tensor {extra[0]!r}")
 

@@ -87,9 +87,11 @@ class PathDescriber:
         kind = state.get("features", "cmt_o_a")
         if kind not in FEATURE_KINDS:
             raise CheckpointError(f"{speaker_dir}: unknown speaker features {kind!r}")
-        cmt = None
-        if kind == "cmt_o_a":
-            cmt = load_policy(cmt_dir).model
+        # Read and checked whatever the speaker reads: `--checkpoint X` must never pass unread.
+        cmt = load_policy(cmt_dir).model
+        if kind == "raw_actions":
+            cmt = None
+        else:
             if not isinstance(cmt, CrossMapTransformer):
                 raise CheckpointError(f"{cmt_dir}: the speaker reads CMT o_a, but this is not a CMT")
             if cmt.config.hidden != speaker.config.action_dim:

@@ -34,6 +34,7 @@ def write_compact(directory: Path, model: nn.Module, trainer_state: dict[str, An
     save_file(weights, str(directory / "model.safetensors"))
     meta = json.loads((directory / "config.json").read_text())
     meta["storage"] = storage
+    meta["weights_sha256"] = weights_digest(directory)  # of the compact file, the one loaded
     (directory / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
     return directory
 
