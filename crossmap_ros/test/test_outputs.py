@@ -92,3 +92,96 @@ def test_unreadable_input_is_a_message_not_a_traceback(tmp_path: Path, monkeypat
     assert main(["world", "stats", "--world", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "Permission denied" in err and "world.json" in err
+
+
+def test_a_link_planted_at_the_temporary_name_is_not_followed(tmp_path: Path) -> None:
+    """The old temporary name was predictable (.NAME.PID.tmp): a link there overwrote its target."""
+    from crossmap_ros.outputs import atomic_file
+
+    victim, out = tmp_path / "victim", tmp_path / "model.safetensors"
+    victim.write_text("precious")
+    (tmp_path / f".{out.name}.{os.getpid()}.tmp").symlink_to(victim)
+    with atomic_file(out) as tmp:
+        tmp.write_text("weights")
+    assert victim.read_text() == "precious"
+    assert out.read_text() == "weights" and not out.is_symlink()
+
+
+def test_outputs_respect_the_umask(tmp_path: Path) -> None:
+    """mkstemp's 0600 made checkpoints and eval outputs unreadable to every other account."""
+    from crossmap_ros.outputs import atomic_dir, atomic_file
+
+    previous = os.umask(0o022)
+    try:
+        write_text_atomic(tmp_path / "eval.json", "{}")
+        with atomic_file(tmp_path / "model.safetensors") as tmp:
+            tmp.write_bytes(b"x")
+        with atomic_dir(tmp_path / "run") as folder:
+            (folder / "config.json").write_text("{}")
+        os.umask(0o077)
+        write_text_atomic(tmp_path / "private.json", "{}")
+    finally:
+        os.umask(previous)
+    modes = {name: (tmp_path / name).stat().st_mode & 0o777
+             for name in ("eval.json", "model.safetensors", "run", "run/config.json", "private.json")}
+    assert modes == {"eval.json": 0o644, "model.safetensors": 0o644, "run": 0o755, "run/config.json": 0o644,
+                     "private.json": 0o600}
+
+
+def test_replace_dir_always_leaves_a_folder_at_the_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Whenever the swap touches the file system, something whole is at the final path."""
+    import shutil
+
+    from crossmap_ros.outputs import atomic_dir
+
+    final = tmp_path / "world"
+    with atomic_dir(final) as tmp:
+        (tmp / "world.json").write_text("old")
+    seen: list[bool] = []
+    real_rename, real_rmtree = Path.rename, shutil.rmtree
+
+    def rename(self: Path, target: object) -> Path:
+        seen.append((final / "world.json").is_file())
+        return real_rename(self, target)
+
+    def rmtree(path: object, *args: object, **kwargs: object) -> None:
+        seen.append((final / "world.json").is_file())
+        real_rmtree(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "rename", rename)
+    monkeypatch.setattr(shutil, "rmtree", rmtree)
+    with atomic_dir(final) as tmp:
+        (tmp / "world.json").write_text("new")
+    assert (final / "world.json").read_text() == "new"
+    assert seen and all(seen), seen
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["world"]
+
+
+def test_stale_temporaries_of_dead_processes_are_removed(tmp_path: Path) -> None:
+    from crossmap_ros.outputs import atomic_dir
+
+    dead = 2**22 + 12345  # above Linux's largest pid (pid_max <= 2^22): no such process
+    stale = [tmp_path / f".world.{dead}.tmp", tmp_path / f".world.{dead}.abc_123.tmp"]
+    for folder in stale:
+        folder.mkdir()
+        (folder / "features.npy").write_bytes(b"x" * 1000)
+    alive = tmp_path / f".world.{os.getppid()}.tmp"  # a running writer's: left alone
+    alive.mkdir()
+    other = tmp_path / f".other.{dead}.tmp"  # another output's: not this one's to clean
+    other.mkdir()
+    with atomic_dir(tmp_path / "world") as tmp:
+        (tmp / "world.json").write_text("{}")
+    assert not any(folder.exists() for folder in stale) and alive.is_dir() and other.is_dir()
+
+
+def test_a_full_disk_names_the_output(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from crossmap_ros.outputs import OutputWriteError
+
+    def full(*args: object) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "replace", full)
+    out = tmp_path / "val_unseen.json"
+    with pytest.raises(OutputWriteError, match=rf"cannot write {out}: No space left on device") as info:
+        write_text_atomic(out, "{}")
+    assert info.value.errno == errno.ENOSPC

@@ -138,9 +138,7 @@ def _ensure_world(world_dir: Path) -> Path:
 
     print(f"[demo] world: generating the embedded world ({DEFAULT_HOUSES} houses, seed {DEFAULT_SEED}) "
           f"into {world_dir}", flush=True)
-    tmp = world_dir.with_name(world_dir.name + ".tmp")
-    summary = generate_world(tmp, seed=DEFAULT_SEED, houses=DEFAULT_HOUSES, progress=False)
-    tmp.rename(world_dir)
+    summary = generate_world(world_dir, seed=DEFAULT_SEED, houses=DEFAULT_HOUSES, progress=False)  # atomic
     print(f"[demo] world: done in {summary.seconds:.0f} s")
     return _memory_mapped_features(world_dir)
 

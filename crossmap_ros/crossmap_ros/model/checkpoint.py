@@ -14,6 +14,7 @@ the meta device before the model is built, so an absurd config is refused instea
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import stat
@@ -27,7 +28,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from .. import __version__
-from ..outputs import atomic_file, write_text_atomic
+from ..outputs import OutputWriteError, atomic_file, write_text_atomic
 from .compact import restore_weights
 from .language import TOKENIZER_NAME
 from .registry import MODEL_KINDS, kind_of
@@ -92,7 +93,10 @@ def save_checkpoint(
 
 def _save_tensors(tensors: dict[str, torch.Tensor], path: Path) -> None:
     with atomic_file(path) as tmp:
-        save_file(tensors, str(tmp))
+        try:
+            save_file(tensors, str(tmp))
+        except SafetensorError as err:  # its I/O errors (a full disk ...) name no file
+            raise OutputWriteError(errno.EIO, f"cannot write {path}: {err}") from err
 
 
 def _require(path: Path) -> Path:

@@ -24,7 +24,7 @@ from crossmap_ros.model.checkpoint import (
     read_json,
     save_checkpoint,
 )
-from crossmap_ros.outputs import replace_dir
+from crossmap_ros.outputs import atomic_dir
 
 STATE_FILE = "trainer_state.json"
 """The file of a resumable state folder that holds its counters and RNG states (model/checkpoint.py)."""
@@ -49,12 +49,10 @@ def save_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
                counters: dict[str, Any], generator: torch.Generator, rank: int) -> None:
     """Rank r > 0 writes its RNG file first (rank 0 renames the folder after a barrier)."""
     if rank == 0:
-        tmp = directory.with_name(directory.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        save_checkpoint(tmp, model, optimizer, {"counters": counters, "rng": rng_state(generator)})
-        for extra in directory.glob("rng_rank*.json"):
-            shutil.copy(extra, tmp / extra.name)
-        replace_dir(tmp, directory)
+        with atomic_dir(directory) as tmp:
+            save_checkpoint(tmp, model, optimizer, {"counters": counters, "rng": rng_state(generator)})
+            for extra in directory.glob("rng_rank*.json"):
+                shutil.copy(extra, tmp / extra.name)
     else:
         directory.mkdir(parents=True, exist_ok=True)
         (directory / f"rng_rank{rank}.json").write_text(json.dumps(rng_state(generator)))
@@ -79,7 +77,5 @@ def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
 
 def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any]) -> None:
     """The deployable checkpoint, with how it was trained (ablation, max_steps, metrics)."""
-    tmp = directory.with_name(directory.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    save_checkpoint(tmp, model, trainer_state=train_info)
-    replace_dir(tmp, directory)
+    with atomic_dir(directory) as tmp:
+        save_checkpoint(tmp, model, trainer_state=train_info)
