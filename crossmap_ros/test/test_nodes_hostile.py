@@ -140,6 +140,25 @@ def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     assert max(len(line) for line in log.splitlines()) < 2000
 
 
+def test_megabyte_ids_are_refused_and_cut_everywhere(at_start, client) -> None:
+    """Ids and messages from the graph are bounded where taken and cut where logged or answered."""
+    huge = "n" * 2_000_000
+    client.publish_panorama(_panorama(huge))
+    assert wait_until(lambda: "node_id of 2000000 characters" in (client.navigator_value("last_panorama_rejection")
+                                                                  or ""))
+    assert len(client.navigator_value("last_panorama_rejection")) < 1_000
+    answer = client.adjacent_edges(huge)
+    assert not answer.success and len(answer.message) < 1_000 and "2000000 characters" in answer.message
+    assert len(client.reset_robot(huge, SCAN).message) < 1_000
+    client._publish(client._waypoint_pub, Waypoint(node_id=huge, goal_id=huge), 5)
+    assert wait_until(lambda: "rejected: goal" in at_start["map"].log_text())
+    for process in (at_start["map"], at_start["nav"]):
+        assert max(len(line) for line in process.log_text().splitlines()) < 2_000
+    assert client.reset_robot("a", SCAN).success
+    result = client.follow("walk", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
+
+
 def test_truncated_checkpoints_abort_with_the_file_named(at_start, nodes, tiny_world, tmp_path) -> None:
     from crossmap_ros.nodes.client import CrossMapClient
 

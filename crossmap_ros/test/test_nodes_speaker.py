@@ -58,6 +58,18 @@ def test_bad_paths_fail_with_a_reason(stack, client, path, expected) -> None:
     assert client.describe_path(["a", "b"]).success  # still serving
 
 
+@pytest.mark.parametrize(("path", "expected"), [
+    (["a" * 1_000_000], "node id 0 of 1000000 characters"),
+    (["a", "b"] * 2_500, "a path of 5000 nodes"),
+    ([f"{i:03d}" + "x" * 250 for i in range(900)], "no scan holds every node"),  # within the bounds: cut
+])
+def test_huge_requests_are_refused_with_a_short_answer_and_log(stack, client, path, expected) -> None:
+    response = client.describe_path(path)
+    assert not response.success and expected in response.message, response.message[:300]
+    assert len(response.message) < 2_000
+    assert max(len(line) for line in stack["speaker"].log_text().splitlines()) < 2_000
+
+
 def test_missing_speaker_checkpoint(stack, nodes, tiny_world, client, tmp_path) -> None:
     from crossmap_ros.nodes.client import CrossMapClient
 

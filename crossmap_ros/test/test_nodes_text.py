@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from crossmap_ros.nodes.text import LOG_CHARS, MAX_INSTRUCTION_CHARS, for_log, read_instruction
+from crossmap_ros.nodes.text import (
+    LOG_CHARS, MAX_ID_CHARS, MAX_INSTRUCTION_CHARS, MESSAGE_CHARS, cut, for_log, id_problem, read_instruction,
+)
 
 
 @pytest.mark.parametrize("text", ["", "   ", "\t\n", "\u200b\u200c\u200d\ufeff", "\x01\x02\x7f", "\u2060 \x1b"])
@@ -26,3 +28,11 @@ def test_log_text_is_cut_and_says_how_long_it_was() -> None:
     assert for_log("short") == "'short'"
     line = for_log("x" * 1_000_000)
     assert len(line) < LOG_CHARS + 40 and line.endswith("(1000000 characters)")
+
+
+def test_messages_are_cut_and_ids_bounded() -> None:
+    assert cut("short") == "short"
+    assert len(cut("m" * 1_000_000)) < MESSAGE_CHARS + 40 and cut("m" * 1_000_000).endswith("(1000000 characters)")
+    assert id_problem("a" * MAX_ID_CHARS, "node_id") == ""
+    assert id_problem("", "node_id") == "empty node_id"
+    assert id_problem("a" * 2_000_000, "goal id") == f"goal id of 2000000 characters (at most {MAX_ID_CHARS})"

@@ -42,6 +42,7 @@ from crossmap_ros.nodes.common import (
     ros_yaw,
     spin_nodes,
 )
+from crossmap_ros.nodes.text import for_log, id_problem
 from crossmap_ros.world.graph import NavGraph
 from crossmap_ros.world.world import World
 
@@ -136,10 +137,10 @@ class MapServer(Node):
         """Teleport the robot (any motion is dropped); publish map (if the scan changed), pose, panorama."""
         graph = self._world.graphs.get(scan)
         if graph is None:
-            return False, f"unknown scan {scan!r} (world has {len(self._world.graphs)} scans)"
+            return False, f"unknown scan {for_log(scan)} (world has {len(self._world.graphs)} scans)"
         node_id = node_id or graph.nodes[0]
         if node_id not in graph:
-            return False, f"unknown node {node_id!r} in scan {scan}"
+            return False, f"unknown node {for_log(node_id)} in scan {scan}"
         if not math.isfinite(heading):
             return False, f"heading must be finite, got {heading}"
         scan_changed = getattr(self, "_graph", None) is not graph
@@ -160,7 +161,7 @@ class MapServer(Node):
         node_id = request.node_id or self._node_id
         if node_id not in self._graph:
             response.success = False
-            response.message = f"unknown node {node_id!r} in scan {self._graph.scan}"
+            response.message = f"unknown node {for_log(node_id)} in scan {self._graph.scan}"
             self.get_logger().warning(f"get_adjacent_edges: {response.message}")
             return response
         response.success = True
@@ -180,12 +181,16 @@ class MapServer(Node):
         return response
 
     def _on_active_goal(self, msg: String) -> None:
+        problem = id_problem(msg.data, "goal id") if msg.data else ""
+        if problem:  # a goal id no navigator sends: no waypoint could ever match it
+            self.get_logger().error(f"active goal {for_log(msg.data)} ignored: {problem}")
+            return
         self._active_goal = msg.data
 
     def _on_waypoint(self, msg: Waypoint) -> None:
         reason = self._unauthorised(msg.goal_id) or self._reject_reason(msg.node_id)
         if reason:
-            self.get_logger().warning(f"waypoint {msg.node_id!r} (goal {msg.goal_id!r}) rejected: {reason}")
+            self.get_logger().warning(f"waypoint {for_log(msg.node_id)} (goal {for_log(msg.goal_id)}) rejected: {reason}")
             return
         heading, _elevation, distance = self._graph.relative(self._node_id, msg.node_id)
         if msg.goal_id != self._driven_goal:
@@ -228,9 +233,9 @@ class MapServer(Node):
         """
         active = self._active_goal if self.count_publishers(self._active_goal_topic) else ""
         if active:
-            return "" if goal_id == active else f"the active goal is {active!r}, not {goal_id!r}"
+            return "" if goal_id == active else f"the active goal is {active!r}, not {for_log(goal_id)}"
         if goal_id:
-            return f"goal {goal_id!r} is not the active goal (no goal is active)"
+            return f"goal {for_log(goal_id)} is not the active goal (no goal is active)"
         return "" if self._idle_waypoints else "no goal is active and idle_waypoints is false"
 
     def _arrive(self, node_id: str, heading: float) -> None:

@@ -63,7 +63,7 @@ from crossmap_ros.nodes.common import (
     spin_nodes,
 )
 from crossmap_ros.nodes.rviz import instruction_marker
-from crossmap_ros.nodes.text import for_log, read_instruction
+from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
@@ -242,7 +242,7 @@ class Navigator(Node):
         reason = self._panorama_problem(msg)
         with self._lock:
             if reason:
-                self._panos.rejection = f"panorama of node {msg.node_id!r} rejected: {reason}"
+                self._panos.rejection = f"panorama of node {for_log(msg.node_id)} rejected: {reason}"
                 self.get_logger().error(self._panos.rejection)
                 return
             features = np.asarray(msg.features, dtype=np.float32).reshape(NUM_VIEWS, msg.feature_dim)
@@ -250,8 +250,9 @@ class Navigator(Node):
             self._lock.notify_all()
 
     def _panorama_problem(self, msg: Panorama) -> str:
-        if not msg.node_id:
-            return "empty node_id"
+        problem = id_problem(msg.node_id, "node_id")
+        if problem:
+            return problem
         if msg.num_views != NUM_VIEWS:
             return f"num_views is {msg.num_views}, expected {NUM_VIEWS}"
         if msg.feature_dim == 0 or len(msg.features) != msg.num_views * msg.feature_dim:
@@ -461,9 +462,14 @@ class Navigator(Node):
                                 f"map server did not answer {name} within {self._service_timeout:.1f} s")
         response = future.result()
         if not response.success:
-            raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
+            raise _RunEnded(Result.REASON_ERROR, f"map server: {cut(response.message)}")
+        edges = list(response.edges)
+        longest = max([len(response.node_id), *(len(e.target_id) for e in edges)])
+        if longest > MAX_ID_CHARS or not response.node_id:
+            raise _RunEnded(Result.REASON_ERROR, f"map server answered an empty node id or one of {longest} "
+                                                 f"characters (at most {MAX_ID_CHARS})")
         self._robot_position = response.position
-        return response.node_id, list(response.edges)
+        return response.node_id, edges
 
     # -- outputs -----------------------------------------------------------------------------------
     def _waypoint(self, run: _Run, edge: Edge) -> Waypoint:

@@ -25,6 +25,7 @@ from crossmap_ros.nodes.common import (
     r2r_heading,
     spin_nodes,
 )
+from crossmap_ros.nodes.text import MAX_PATH_NODES, cut, for_log, id_problem
 from crossmap_ros.world.world import World
 
 
@@ -84,11 +85,21 @@ class Speaker(Node):
         return None, message
 
     def _on_path(self, msg: NavigatedPath) -> None:
+        problem = (f"{len(msg.path)} nodes (at most {MAX_PATH_NODES})" if len(msg.path) > MAX_PATH_NODES else
+                   next((p for p in (id_problem(node, "node id") for node in msg.path) if p), ""))
+        if problem:  # not what a navigator publishes: keep the last good one
+            self.get_logger().error(f"navigated path ignored: {problem}")
+            return
         self._last = msg
 
     def _on_describe(self, request: DescribePath.Request, response: DescribePath.Response) -> DescribePath.Response:
         heading: float | None = None
+        if len(request.path) > MAX_PATH_NODES:
+            return self._fail(response, [], f"a path of {len(request.path)} nodes (at most {MAX_PATH_NODES})")
         path = [node.strip() for node in request.path]
+        problem = next((p for p in (id_problem(node, f"node id {i}") for i, node in enumerate(path)) if p), "")
+        if problem:
+            return self._fail(response, [], problem)
         if not path:
             if self._last is None or not self._last.path:
                 return self._fail(response, path, "no path given and no navigated path yet")
@@ -102,12 +113,13 @@ class Speaker(Node):
         except ValueError as error:
             return self._fail(response, path, str(error))
         response.success = True
-        self.get_logger().info(f"described {' -> '.join(path)}: {response.instruction!r}")
+        self.get_logger().info(f"described {for_log(' -> '.join(path))}: {for_log(response.instruction)}")
         return response
 
     def _fail(self, response: DescribePath.Response, path: list[str], message: str) -> DescribePath.Response:
-        response.success, response.message, response.path = False, message, path
-        self.get_logger().error(f"describe_path: {message}")
+        """Answer a failure; the message (it may quote the request) is cut, and cut again for the log."""
+        response.success, response.message, response.path = False, cut(message), path
+        self.get_logger().error(f"describe_path: {for_log(message)}")
         return response
 
 

@@ -1,6 +1,9 @@
-"""Outside text as the navigator takes it (bounded) and as its logs show it (cut).
+"""Outside text as the nodes take it (bounded) and as their logs show it (cut).
 
-No rclpy here: plain string rules, testable on their own.
+Every string that arrives from the graph (instructions, node, goal and scan ids, another node's
+messages) is bounded where it is taken and cut where it is logged or answered, so that a
+megabyte id costs neither memory nor a megabyte log line. No rclpy here: plain string rules,
+testable on their own.
 """
 
 from __future__ import annotations
@@ -9,6 +12,9 @@ from crossmap_ros.model.instruction_text import clean_instruction
 
 MAX_INSTRUCTION_CHARS = 4096  # far past the 40 subwords the model reads, so nothing it uses is lost
 LOG_CHARS = 200  # the most of any outside text a log line or a diagnostics value shows
+MAX_ID_CHARS = 256  # node, goal and scan ids: Matterport's are 32 characters, a UUID 36
+MAX_PATH_NODES = 1000  # nodes of one path a describe request may name
+MESSAGE_CHARS = 1000  # the most of an error message (possibly quoting outside text) a node answers with
 
 
 def read_instruction(text: str) -> str:
@@ -28,3 +34,19 @@ def for_log(text: str, limit: int = LOG_CHARS) -> str:
     if len(text) <= limit:
         return repr(text)
     return f"{text[:limit]!r}... ({len(text)} characters)"
+
+
+def cut(text: str, limit: int = MESSAGE_CHARS) -> str:
+    """`text` (a message) cut to `limit` characters, saying how long it was."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} characters)"
+
+
+def id_problem(value: str, what: str) -> str:
+    """Why an outside id is refused ("" when it is fine): empty or longer than MAX_ID_CHARS."""
+    if not value:
+        return f"empty {what}"
+    if len(value) > MAX_ID_CHARS:
+        return f"{what} of {len(value)} characters (at most {MAX_ID_CHARS})"
+    return ""
