@@ -8,6 +8,7 @@ truncated checkpoints.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -72,6 +73,17 @@ def test_panorama_of_another_node_does_not_break_the_next_run(at_start, client) 
     for node_id in ("deadbeef", "b"):  # an unknown node, then a neighbour
         client.publish_panorama(_panorama(node_id))
         assert client.wait_for(lambda n=node_id: client.navigator_value("robot_node") == n)  # it arrived
+    result = client.follow("walk", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
+
+
+def test_a_flood_of_made_up_nodes_evicts_nothing_the_map_server_reported(at_start, client) -> None:
+    """80 panoramas of made-up nodes while idle used to evict the robot's own (64 kept): next goal ERROR."""
+    assert wait_until(lambda: client.navigator_value("map_robot_node") == "a")  # the idle navigator asked
+    for i in range(80):
+        client.publish_panorama(_panorama(f"fake{i:03d}"))
+        time.sleep(0.01)  # depth 1: give each time to arrive
+    assert wait_until(lambda: client.navigator_value("robot_node") == "fake079")
     result = client.follow("walk", max_steps=1)
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
 

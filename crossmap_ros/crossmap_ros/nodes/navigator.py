@@ -7,7 +7,8 @@ limit, cancel, pre-emption or an error. Instructions come from the FollowInstruc
 from /nav_instruction.
 
 What it believes: only panoramas of the node it waits for (kept per node, so another node's
-panorama hides nothing), with features within +-feature_limit; arrival only once the map server
+panorama hides nothing, and nodes the map server reported are never evicted by made-up ones),
+with features within +-feature_limit; arrival only once the map server
 says the robot is there. It announces the goal it drives on ~/active_goal, and the map server
 takes only that goal's waypoints while it runs.
 
@@ -70,7 +71,9 @@ from crossmap_ros.world.geometry import NUM_VIEWS
 Result = FollowInstruction.Result
 _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
 _CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
-_PANORAMA_NODES = 64  # panoramas kept, one per node, newest nodes first
+_PANORAMA_NODES = 64  # panoramas kept at most, one per node
+_UNKNOWN_NODES = 8  # of those, of nodes the map server has not reported (see _Panoramas)
+_REFRESH_S = 1.0  # how often an idle navigator asks the map server where the robot is
 _ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge its goal id
 # How long the action server keeps an ended goal's result for a late get_result. rclpy's default,
 # 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
@@ -120,15 +123,21 @@ class _Panorama:
 
 @dataclass
 class _Panoramas:
-    """The latest valid panorama of each node (the most recent _PANORAMA_NODES nodes).
+    """The latest valid panorama of each node, kept per node so that a panorama of some other node
+    (a stray or spoofed publisher) cannot hide the one of the robot's node: a run only reads the
+    panorama of the node it waits for.
 
-    Kept per node so that a panorama of some other node (a stray or spoofed publisher) cannot
-    hide the one of the robot's node: a run only reads the panorama of the node it waits for.
+    Nodes the map server reported in its last edges answer (the robot's node and its neighbours,
+    `known`) are never evicted by others; panoramas of any other id are kept apart, at most
+    _UNKNOWN_NODES of them (one may be the robot's before the map server has answered), so a flood
+    of made-up nodes costs a bounded few and evicts only its own kind.
     """
 
     count: int = 0
     latest_node: str = ""
     rejection: str = ""  # why the last rejected panorama was rejected
+    known: frozenset[str] = frozenset()
+    map_node: str = ""  # the robot's node in the map server's last edges answer
     by_node: OrderedDict[str, _Panorama] = field(default_factory=OrderedDict)
 
     def add(self, node_id: str, heading: float, features: np.ndarray) -> None:
@@ -136,7 +145,18 @@ class _Panoramas:
         self.latest_node = node_id
         self.by_node.pop(node_id, None)
         self.by_node[node_id] = _Panorama(self.count, node_id, heading, features)
-        while len(self.by_node) > _PANORAMA_NODES:
+        self._trim()
+
+    def learn(self, node_id: str, neighbours: list[str]) -> None:
+        """The map server's view: the robot is at `node_id`, which leads to `neighbours`."""
+        self.map_node, self.known = node_id, frozenset([node_id, *neighbours])
+        self._trim()
+
+    def _trim(self) -> None:
+        unknown = [node for node in self.by_node if node not in self.known]  # oldest first
+        for node in unknown[:max(0, len(unknown) - _UNKNOWN_NODES)]:
+            del self.by_node[node]
+        while len(self.by_node) > _PANORAMA_NODES:  # only a node with that many neighbours
             self.by_node.popitem(last=False)
 
     def newer(self, node_id: str, than: int) -> _Panorama | None:
@@ -196,7 +216,7 @@ class Navigator(Node):
             callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, result_timeout=_RESULT_KEPT_S,
             **ACTION_QOS,
         )
-        self._diag_timer = self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
+        self._diag_timer = self.create_timer(diag_period, self._on_timer, callback_group=group)
         follow_parameters(self, {
             "max_steps": lambda value: setattr(self, "_max_steps", value),
             "service_timeout_s": lambda value: setattr(self, "_service_timeout", value),
@@ -211,6 +231,8 @@ class Navigator(Node):
         self._active: _Run | None = None
         self._last_outcome = "none yet"
         self._closing = False
+        self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
+        self._refresh_s = -math.inf
         self._worker = threading.Thread(target=self._work, name="navigator-runs", daemon=True)
         self._worker.start()
         if self._policy is not None:
@@ -469,6 +491,8 @@ class Navigator(Node):
             raise _RunEnded(Result.REASON_ERROR, f"map server answered an empty node id or one of {longest} "
                                                  f"characters (at most {MAX_ID_CHARS})")
         self._robot_position = response.position
+        with self._lock:
+            self._panos.learn(response.node_id, [e.target_id for e in edges])
         return response.node_id, edges
 
     # -- outputs -----------------------------------------------------------------------------------
@@ -521,6 +545,38 @@ class Navigator(Node):
         self._last_outcome = f"{run.goal_id}: {_REASONS[reason]}: {message}"
         self._publish_diagnostics()
 
+    def _on_timer(self) -> None:
+        self._refresh_map_view()
+        self._publish_diagnostics()
+
+    def _refresh_map_view(self) -> None:
+        """While idle, ask the map server where the robot is (at most once a _REFRESH_S, one call at
+        a time), so the panorama of the robot's node is protected before the first run and after
+        teleoperation or a reset too."""
+        now = time.monotonic()
+        with self._lock:
+            if self._active is not None or self._pending is not None or now - self._refresh_s < _REFRESH_S:
+                return
+            previous, self._refresh_s = self._refresh, now
+        if previous is not None and not previous.done():  # unanswered for a whole period: give up on it
+            self._edges.remove_pending_request(previous)
+        if self._edges.service_is_ready():
+            future = self._edges.call_async(GetAdjacentEdges.Request(node_id=""))
+            with self._lock:
+                self._refresh = future
+            future.add_done_callback(self._on_map_view)
+
+    def _on_map_view(self, future: Any) -> None:
+        if future.cancelled() or future.exception() is not None:
+            return
+        response = future.result()
+        ids = [response.node_id, *(e.target_id for e in response.edges)]
+        if not response.success or not response.node_id or max(len(i) for i in ids) > MAX_ID_CHARS:
+            return
+        with self._lock:
+            if self._active is None and self._pending is None:  # a run's own answers are newer
+                self._panos.learn(response.node_id, ids[1:])
+
     def _publish_diagnostics(self) -> None:
         with self._lock:
             active, panos = self._active, self._panos
@@ -536,7 +592,7 @@ class Navigator(Node):
             "checkpoint": self._checkpoint, "device": self._device,
             "instruction": for_log(active.instruction) if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
-            "robot_node": panos.latest_node, "last_outcome": self._last_outcome,
+            "robot_node": panos.latest_node, "map_robot_node": panos.map_node, "last_outcome": self._last_outcome,
             "map_server": "available" if self._edges.service_is_ready() else "not available",
             "last_panorama_rejection": panos.rejection,
         }
