@@ -22,6 +22,7 @@ from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
     client,
     nodes,
     tiny_world,
+    wait_until,
     write_checkpoint,
 )
 
@@ -68,3 +69,55 @@ def test_sigterm_at_random_moments(map_server, nodes, client, tmp_path) -> None:
         reason = result.result().result.reason
         assert reason in (Result.REASON_ERROR, Result.REASON_STEP_LIMIT), result.result().result.message
         client.reset_robot("a", SCAN)
+
+
+def _teleop_moves_the_robot(client, map_server, target: str) -> bool:
+    """A waypoint without a goal id (teleoperation) to `target`, and whether the robot got there."""
+    from crossmap_interfaces.msg import Waypoint
+
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:  # resent, as an operator would: discovery may still be going on
+        client._publish(client._waypoint_pub, Waypoint(node_id=target), 5)
+        time.sleep(0.5)
+        if client.adjacent_edges("").node_id == target:
+            return True
+    return False
+
+
+def test_a_killed_navigators_goal_does_not_outlive_it(map_server, nodes, client, tmp_path) -> None:
+    """SIGKILL mid-run used to leave its goal active: every teleop waypoint was refused until the next
+    navigator ran a goal. The new navigator announces no goal at start; a goal whose announcer left
+    the graph is dropped even while another publisher is on the topic."""
+    from std_msgs.msg import String
+
+    from crossmap_ros.nodes.common import LATCHED_QOS
+
+    # A third party announces a goal and leaves; a publisher that came later stays on the topic. (A
+    # killed process stays in the graph until its DDS lease ends: hence the announcement at start.)
+    announcer = client.node.create_publisher(String, "navigator/active_goal", LATCHED_QOS)
+    client._publish(announcer, String(data="deadbeef"), 10)
+    time.sleep(0.5)
+    bystander = client.node.create_publisher(String, "navigator/active_goal", LATCHED_QOS)
+    here = client.adjacent_edges("")
+    assert not _teleop_moves_the_robot(client, map_server, here.edges[0].target_id)  # deadbeef is active
+    client.node.destroy_publisher(announcer)
+    time.sleep(1.0)
+    assert _teleop_moves_the_robot(client, map_server, here.edges[0].target_id), map_server.log_text()[-2000:]
+    assert "active goal 'deadbeef' dropped: its navigator left the graph" in map_server.log_text()
+    client.node.destroy_publisher(bystander)
+
+    checkpoint = write_checkpoint(tmp_path / "walk")
+    navigator = nodes.start("navigator", {"checkpoint": str(checkpoint), "max_steps": 12})
+    client.wait_until_ready(timeout_s=60, speaker=False)
+    started = []
+    handle = client.send_goal("keep walking along the corridor", on_feedback=started.append)
+    assert handle.accepted and wait_until(lambda: started, 10)
+    os.killpg(navigator.process.pid, signal.SIGKILL)
+    navigator.process.wait(timeout=10)
+    navigator.stop()
+    time.sleep(1.0)  # the edge being driven (0.5 s) is finished
+    successor = nodes.start("navigator", {"checkpoint": str(checkpoint), "max_steps": 12})
+    assert wait_until(lambda: "policy from" in successor.log_text(), 60)  # (the dead one's server still shows)
+    here = client.adjacent_edges("")
+    assert _teleop_moves_the_robot(client, map_server, here.edges[0].target_id), map_server.log_text()[-2000:]
+    successor.stop()

@@ -104,6 +104,7 @@ class MapServer(Node):
         self._heading = 0.0
         self._motion: _Motion | None = None
         self._active_goal = ""
+        self._announcers: frozenset[tuple[int, ...]] = frozenset()  # _goal_publishers() when it came
         self._driven = PathMsg()
         self._driven_goal = ""
         ok, message = self._place(scan or next(iter(self._world.graphs)), start, r2r_heading(yaw))
@@ -185,7 +186,15 @@ class MapServer(Node):
         if problem:  # a goal id no navigator sends: no waypoint could ever match it
             self.get_logger().error(f"active goal {for_log(msg.data)} ignored: {problem}")
             return
+        if msg.data != self._active_goal:
+            self.get_logger().info(f"active goal: {msg.data!r}" if msg.data else "no active goal")
         self._active_goal = msg.data
+        self._announcers = self._goal_publishers() if msg.data else frozenset()
+
+    def _goal_publishers(self) -> frozenset[tuple[int, ...]]:
+        """Endpoint ids of the publishers on the active-goal topic now."""
+        topic = self.resolve_topic_name(self._active_goal_topic, only_expand=True)
+        return frozenset(tuple(info.endpoint_gid) for info in self.get_publishers_info_by_topic(topic))
 
     def _on_waypoint(self, msg: Waypoint) -> None:
         reason = self._unauthorised(msg.goal_id) or self._reject_reason(msg.node_id)
@@ -231,7 +240,14 @@ class MapServer(Node):
         teleoperation (unless idle_waypoints is false). This guards against mistakes and casual
         spoofing on one host; access control proper is SROS2's (README, securing the graph).
         """
-        active = self._active_goal if self.count_publishers(self._active_goal_topic) else ""
+        live = self._goal_publishers()
+        # A goal stays active while a publisher that was on the topic when it came is still there
+        # (messages do not say which one sent them): a navigator killed mid-run leaves the graph,
+        # and its goal goes with it, whoever publishes on the topic later.
+        if self._active_goal and not (self._announcers & live if self._announcers else live):
+            self.get_logger().warning(f"active goal {self._active_goal!r} dropped: its navigator left the graph")
+            self._active_goal = ""
+        active = self._active_goal
         if active:
             return "" if goal_id == active else f"the active goal is {active!r}, not {for_log(goal_id)}"
         if goal_id:

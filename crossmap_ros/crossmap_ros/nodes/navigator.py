@@ -233,6 +233,9 @@ class Navigator(Node):
         self._closing = False
         self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
         self._refresh_s = -math.inf
+        # No goal is active at start: the latched value replaces whatever a navigator killed
+        # mid-run left in the map server, so teleoperation works again at once.
+        self._active_goal_pub.publish(String(data=""))
         self._worker = threading.Thread(target=self._work, name="navigator-runs", daemon=True)
         self._worker.start()
         if self._policy is not None:
