@@ -143,6 +143,14 @@ def test_instruction_the_tokenizer_cannot_read_preempts_nothing(at_start, client
     assert client.result(handle).reason == Result.REASON_CANCELED  # not PREEMPTED
 
 
+def test_a_goal_sent_after_a_flood_of_topic_instructions_is_not_preempted_by_them(at_start, client) -> None:
+    """Newest wins by send time: topic messages still queued when a later goal arrives are older."""
+    for i in range(10):
+        client.publish_instruction(f"walk {i}")
+    result = client.follow("keep walking", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT, result.message
+
+
 def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     huge = "walk past the sofa " * 55_000  # about 1 MB
     result = client.follow(huge, max_steps=1)

@@ -70,6 +70,36 @@ def test_huge_requests_are_refused_with_a_short_answer_and_log(stack, client, pa
     assert max(len(line) for line in stack["speaker"].log_text().splitlines()) < 2_000
 
 
+def test_calls_queued_at_shutdown_are_answered(stack, nodes, tiny_world, client) -> None:
+    """SIGTERM with calls queued: each caller gets an answer (described, or "speaker shutting down")."""
+    import os
+    import signal
+    import time
+
+    from rclpy.qos import QoSProfile
+
+    from crossmap_interfaces.srv import DescribePath
+
+    speaker = nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(stack["cmt"]), "beam_size": 16,
+                                      "service_name": "/bye/describe_path"}, namespace="/bye")
+    describe = client.node.create_client(DescribePath, "/bye/describe_path", qos_profile=QoSProfile(depth=100))
+    assert describe.wait_for_service(timeout_sec=60)
+    assert client._wait(describe.call_async(DescribePath.Request(path=["a", "b"])), 60).success  # loaded
+    calls = [describe.call_async(DescribePath.Request(path=["a", "b", "c", "d", "c", "b", "e", "f"]))
+             for _ in range(60)]
+    time.sleep(0.3)  # the first are being described, the rest wait in the queue
+    os.killpg(speaker.process.pid, signal.SIGTERM)
+    assert speaker.process.wait(timeout=10) == 0
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and not all(call.done() for call in calls):
+        time.sleep(0.05)
+    answered = [call.result() for call in calls if call.done()]
+    assert len(answered) == len(calls), f"{len(answered)} of {len(calls)} answered\n{speaker.log_text()[-1500:]}"
+    assert any(a.message == "speaker shutting down" for a in answered)  # the queue was not empty
+    speaker.stop()
+    client.node.destroy_client(describe)
+
+
 def test_missing_speaker_checkpoint(stack, nodes, tiny_world, client, tmp_path) -> None:
     from crossmap_ros.nodes.client import CrossMapClient
 

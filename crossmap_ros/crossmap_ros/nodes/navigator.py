@@ -98,6 +98,7 @@ class _Run:
     instruction: str
     max_steps: int
     goal_handle: ServerGoalHandle | None = None
+    sent_ns: int = 0  # when it was sent (topic: the message's source stamp; goal: accepted), for "newest wins"
     preempted: bool = False
     done: threading.Event = field(default_factory=threading.Event)
     finished: bool = False  # claimed by the first _finish (worker, pre-emption or shutdown)
@@ -213,6 +214,7 @@ class Navigator(Node):
         self._action = ActionServer(
             self, FollowInstruction, names.private(names.FOLLOW_INSTRUCTION), self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            handle_accepted_callback=self._on_accepted,
             callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, result_timeout=_RESULT_KEPT_S,
             **ACTION_QOS,
         )
@@ -231,6 +233,8 @@ class Navigator(Node):
         self._active: _Run | None = None
         self._last_outcome = "none yet"
         self._closing = False
+        self._newest_ns = 0  # send time of the newest instruction taken (_submit)
+        self._goal_stamps: dict[bytes, int] = {}  # accepted goals not yet executing: when accepted
         self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
         self._refresh_s = -math.inf
         # No goal is active at start: the latched value replaces whatever a navigator killed
@@ -295,13 +299,19 @@ class Navigator(Node):
             return f"a feature value of magnitude {largest:.3g} is outside the declared range +-{self._feature_limit:g}"
         return ""
 
-    def _on_instruction(self, msg: String) -> None:
+    def _on_instruction(self, msg: String, info: dict[str, Any]) -> None:
         instruction = read_instruction(msg.data)
         refusal = self._refusal(instruction, msg.data)
         if refusal:
             self.get_logger().error(f"/nav_instruction ignored: {refusal}")
             return
-        self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps))
+        sent = int(info.get("source_timestamp") or time.time_ns())  # the sender's stamp; 0 where rmw has none
+        self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps, sent_ns=sent))
+
+    def _on_accepted(self, goal_handle: ServerGoalHandle) -> None:
+        """Stamp an accepted goal before it waits for an executor thread, then execute it."""
+        self._goal_stamps[bytes(goal_handle.goal_id.uuid)] = time.time_ns()
+        goal_handle.execute()
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
         refusal = self._refusal(read_instruction(goal.instruction), goal.instruction)
@@ -329,8 +339,10 @@ class Navigator(Node):
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
         """Queue the goal as a run and block this executor thread until the worker has ended it."""
         request = goal_handle.request
-        run = _Run(str(uuid.UUID(bytes=bytes(goal_handle.goal_id.uuid))), read_instruction(request.instruction),
-                   int(request.max_steps) or self._max_steps, goal_handle)
+        key = bytes(goal_handle.goal_id.uuid)
+        run = _Run(str(uuid.UUID(bytes=key)), read_instruction(request.instruction),
+                   int(request.max_steps) or self._max_steps, goal_handle,
+                   sent_ns=self._goal_stamps.pop(key, None) or time.time_ns())
         self._submit(run)
         run.done.wait()  # set by _finish, which close() guarantees for every run
         result = run.result
@@ -343,12 +355,24 @@ class Navigator(Node):
         return result
 
     def _submit(self, run: _Run) -> None:
-        """Apply the pre-emption rule and hand the run to the worker."""
+        """Apply the pre-emption rule and hand the run to the worker.
+
+        Newest by send time, not by arrival: topic messages queued behind a later goal (two
+        channels, served by several threads) are older than it and end without pre-empting it.
+        """
         with self._lock:
-            replaced, self._pending = self._pending, run
-            if self._active is not None:
-                self._active.preempted = True
-            self._lock.notify_all()
+            stale = run.sent_ns < self._newest_ns
+            if not stale:
+                self._newest_ns = run.sent_ns
+                replaced, self._pending = self._pending, run
+                if self._active is not None:
+                    self._active.preempted = True
+                self._lock.notify_all()
+        if stale:
+            self.get_logger().warning(f"[{run.goal_id}] instruction {for_log(run.instruction)} ignored: "
+                                      "it was sent before the instruction already taken")
+            self._finish(run, Result.REASON_PREEMPTED, "a newer instruction was already taken")
+            return
         self.get_logger().info(f"[{run.goal_id}] instruction: {for_log(run.instruction)} (max {run.max_steps} steps)")
         if replaced is not None:
             self._finish(replaced, Result.REASON_PREEMPTED, f"replaced by {run.goal_id} before it started")

@@ -7,6 +7,9 @@ is the one that holds every node of the path (`World.scan_of`); the world is loa
 
 from __future__ import annotations
 
+import math
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +30,9 @@ from crossmap_ros.nodes.common import (
 )
 from crossmap_ros.nodes.text import MAX_PATH_NODES, cut, for_log, id_problem
 from crossmap_ros.world.world import World
+
+
+_DRAIN_S = 0.2  # on shutdown, answer queued calls until none came for this long
 
 
 class Speaker(Node):
@@ -61,6 +67,8 @@ class Speaker(Node):
             raise StartupError(f"speaker: cannot load world {world_dir}: {error}") from None
         self._describer, self._error = self._load(speaker_dir, device, threads)
         self._last: NavigatedPath | None = None
+        self._state = threading.Condition()  # guards the three below (close() and the service)
+        self._closing, self._busy, self._answered_s = False, False, -math.inf
         self.create_subscription(NavigatedPath, path_topic, self._on_path, LATCHED_QOS)
         self.create_service(DescribePath, service, self._on_describe, qos_profile=SERVICE_QOS)
 
@@ -93,6 +101,31 @@ class Speaker(Node):
         self._last = msg
 
     def _on_describe(self, request: DescribePath.Request, response: DescribePath.Response) -> DescribePath.Response:
+        with self._state:
+            self._answered_s = time.monotonic()
+            if self._closing:  # every call still queued gets this answer, quickly, before the exit
+                return self._fail(response, [], "speaker shutting down")
+            self._busy = True
+        try:
+            return self._describe(request, response)
+        finally:
+            with self._state:
+                self._busy, self._answered_s = False, time.monotonic()
+                self._state.notify_all()
+
+    def close(self) -> None:
+        """Answer what is queued before the process exits (common.spin_nodes spins meanwhile).
+
+        The call being described is finished; every later one is answered "speaker shutting down"
+        at once; close returns once no call came for _DRAIN_S (or spin_nodes' wind-down ends it).
+        """
+        with self._state:
+            self._closing = True
+            self._state.wait_for(lambda: not self._busy)
+            while (idle := time.monotonic() - self._answered_s) < _DRAIN_S:
+                self._state.wait(_DRAIN_S - idle)
+
+    def _describe(self, request: DescribePath.Request, response: DescribePath.Response) -> DescribePath.Response:
         heading: float | None = None
         if len(request.path) > MAX_PATH_NODES:
             return self._fail(response, [], f"a path of {len(request.path)} nodes (at most {MAX_PATH_NODES})")
