@@ -54,3 +54,33 @@ def test_a_node_receives_on_loopback_only(nodes, tiny_world, client) -> None:
     exposed = [(address, port) for address, port in sockets if port in well_known and address != "127.0.0.1"
                and not address.startswith("239.")]
     assert not exposed, f"DDS ports open beyond loopback: {exposed}"
+
+
+def _ports_of(process, domain: int, timeout_s: float = 60.0) -> list[tuple[str, int]]:
+    """The process's sockets on its domain's RTPS ports, once it has opened them."""
+    well_known = range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
+
+    def ports() -> list[tuple[str, int]]:
+        return [(address, port) for address, port in _udp_sockets(process.process.pid)
+                if port in well_known and not address.startswith("239.")]
+
+    assert wait_until(lambda: bool(ports()), timeout_s), process.log_text()
+    return ports()
+
+
+@pytest.mark.skipif(not Path("/proc/self/net/udp").exists(), reason="needs Linux /proc")
+def test_a_node_started_without_any_profile_is_loopback_only_unless_opened(nodes, tiny_world, monkeypatch) -> None:
+    """As the README starts the console scripts: no profile in the environment. One switch opens it."""
+    from crossmap_ros.nodes.dds import OPEN_SWITCH, PROFILE_VARIABLES
+
+    for name in PROFILE_VARIABLES:
+        monkeypatch.delenv(name)
+    domain = int(os.environ["ROS_DOMAIN_ID"])
+    params = {"world": str(tiny_world), "scan": SCAN, "start_node": "a"}
+    closed = nodes.start("map_server", params, namespace="/closed")
+    assert all(address == "127.0.0.1" for address, _port in _ports_of(closed, domain)), _udp_sockets(closed.process.pid)
+    closed.stop()
+    monkeypatch.setenv(OPEN_SWITCH, "1")
+    opened = nodes.start("map_server", params, namespace="/opened")
+    assert any(address != "127.0.0.1" for address, _port in _ports_of(opened, domain))
+    opened.stop()

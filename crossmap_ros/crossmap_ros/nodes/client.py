@@ -23,6 +23,7 @@ from rclpy.task import Future
 from std_msgs.msg import String
 
 from crossmap_ros.nodes import names
+from crossmap_ros.nodes.dds import apply_network_default
 from crossmap_ros.nodes.common import (
     ACTION_QOS,
     COMMAND_QOS,
@@ -47,6 +48,7 @@ class CrossMapClient:
                  navigator: str = names.NAVIGATOR, describe_service: str = names.DESCRIBE_PATH,
                  panorama_topic: str = names.PANORAMA, waypoint_topic: str = names.WAYPOINT,
                  instruction_topic: str = names.INSTRUCTION, namespace: str = "") -> None:
+        apply_network_default()  # loopback-only DDS unless the operator opened it (nodes/dds.py)
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self.node = rclpy.create_node(name, namespace=namespace, context=self._context)

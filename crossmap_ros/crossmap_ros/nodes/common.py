@@ -33,6 +33,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from crossmap_ros.nodes.dds import apply_network_default
+
 COMMAND_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -144,6 +146,7 @@ def spin_nodes(factories: Sequence[Callable[[], Node]], args: Sequence[str] | No
     nodes: list[Node] = []
     executor: MultiThreadedExecutor | None = None
     try:
+        apply_network_default()  # loopback-only DDS unless the operator opened it (nodes/dds.py)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         executor = MultiThreadedExecutor(num_threads=4)
         for factory in factories:
