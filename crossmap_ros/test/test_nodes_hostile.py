@@ -8,6 +8,7 @@ truncated checkpoints.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -76,6 +77,17 @@ def test_panorama_of_another_node_does_not_break_the_next_run(at_start, client) 
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
 
 
+def test_a_flood_of_made_up_nodes_evicts_nothing_the_map_server_reported(at_start, client) -> None:
+    """80 panoramas of made-up nodes while idle used to evict the robot's own (64 kept): next goal ERROR."""
+    assert wait_until(lambda: client.navigator_value("map_robot_node") == "a")  # the idle navigator asked
+    for i in range(80):
+        client.publish_panorama(_panorama(f"fake{i:03d}"))
+        time.sleep(0.01)  # depth 1: give each time to arrive
+    assert wait_until(lambda: client.navigator_value("robot_node") == "fake079")
+    result = client.follow("walk", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
+
+
 def test_a_fake_arrival_panorama_is_not_believed(at_start, client) -> None:
     handle, first = _running(client, max_steps=1)
     client.publish_panorama(_panorama(first.next_node_id))  # "arrived", while the robot still drives
@@ -117,6 +129,28 @@ def test_invisible_instruction_is_empty_and_preempts_nothing(at_start, client) -
     assert client.result(handle).reason == Result.REASON_CANCELED  # not PREEMPTED
 
 
+@pytest.mark.parametrize("invisible", ["\ufe0f\ufe0e\u0300\u034f\u180b\u17b4", "\u3164\u115f\uffa0\u2800"])
+def test_instruction_the_tokenizer_cannot_read_preempts_nothing(at_start, client, invisible: str) -> None:
+    """Nonspacing marks (no tokens) and invisible letters ([UNK] alone) pass the character rule."""
+    handle, _first = _running(client, max_steps=3)
+    log = at_start["nav"].log_text
+    before = log().count("no word the tokenizer can read")
+    assert not client.send_goal(invisible).accepted
+    client.publish_instruction(invisible)
+    assert wait_until(lambda: log().count("no word the tokenizer can read") == before + 2), log()[-2000:]
+    assert "/nav_instruction ignored: instruction has no word" in log()
+    client.cancel(handle)
+    assert client.result(handle).reason == Result.REASON_CANCELED  # not PREEMPTED
+
+
+def test_a_goal_sent_after_a_flood_of_topic_instructions_is_not_preempted_by_them(at_start, client) -> None:
+    """Newest wins by send time: topic messages still queued when a later goal arrives are older."""
+    for i in range(10):
+        client.publish_instruction(f"walk {i}")
+    result = client.follow("keep walking", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT, result.message
+
+
 def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     huge = "walk past the sofa " * 55_000  # about 1 MB
     result = client.follow(huge, max_steps=1)
@@ -124,6 +158,25 @@ def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     log = at_start["nav"].log_text()
     assert "characters)" in log  # the cut is said
     assert max(len(line) for line in log.splitlines()) < 2000
+
+
+def test_megabyte_ids_are_refused_and_cut_everywhere(at_start, client) -> None:
+    """Ids and messages from the graph are bounded where taken and cut where logged or answered."""
+    huge = "n" * 2_000_000
+    client.publish_panorama(_panorama(huge))
+    assert wait_until(lambda: "node_id of 2000000 characters" in (client.navigator_value("last_panorama_rejection")
+                                                                  or ""))
+    assert len(client.navigator_value("last_panorama_rejection")) < 1_000
+    answer = client.adjacent_edges(huge)
+    assert not answer.success and len(answer.message) < 1_000 and "2000000 characters" in answer.message
+    assert len(client.reset_robot(huge, SCAN).message) < 1_000
+    client._publish(client._waypoint_pub, Waypoint(node_id=huge, goal_id=huge), 5)
+    assert wait_until(lambda: "rejected: goal" in at_start["map"].log_text())
+    for process in (at_start["map"], at_start["nav"]):
+        assert max(len(line) for line in process.log_text().splitlines()) < 2_000
+    assert client.reset_robot("a", SCAN).success
+    result = client.follow("walk", max_steps=1)
+    assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
 
 
 def test_truncated_checkpoints_abort_with_the_file_named(at_start, nodes, tiny_world, tmp_path) -> None:

@@ -7,7 +7,8 @@ limit, cancel, pre-emption or an error. Instructions come from the FollowInstruc
 from /nav_instruction.
 
 What it believes: only panoramas of the node it waits for (kept per node, so another node's
-panorama hides nothing), with features within +-feature_limit; arrival only once the map server
+panorama hides nothing, and nodes the map server reported are never evicted by made-up ones),
+with features within +-feature_limit; arrival only once the map server
 says the robot is there. It announces the goal it drives on ~/active_goal, and the map server
 takes only that goal's waypoints while it runs.
 
@@ -17,8 +18,8 @@ and a step blocks on service answers that the executor's threads deliver).
 Pre-emption rule: the newest valid instruction wins. A new goal or /nav_instruction message ends
 the running one at its next step boundary (a waypoint already sent is driven to its node first),
 with reason PREEMPTED; a queued instruction that never started is replaced the same way. Invalid
-instructions (empty once whitespace, control and zero-width characters are gone) are rejected
-and pre-empt nothing. Cancel also takes effect at the next step boundary.
+instructions (empty once whitespace, control and zero-width characters are gone, or with no
+word the policy's tokenizer can read) are rejected and pre-empt nothing. Cancel also takes effect at the next step boundary.
 """
 
 from __future__ import annotations
@@ -65,14 +66,16 @@ from crossmap_ros.nodes.common import (
     spin_nodes,
 )
 from crossmap_ros.nodes.rviz import instruction_marker
-from crossmap_ros.nodes.text import for_log, read_instruction
+from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
 Result = FollowInstruction.Result
 _POLL_S = 0.05  # how often a waiting run looks at cancel and pre-emption flags
 _CLOSE_S = 1.0  # close() waits this long for the worker before ending its run itself
-_PANORAMA_NODES = 64  # panoramas kept, one per node, newest nodes first
+_PANORAMA_NODES = 64  # panoramas kept at most, one per node
+_UNKNOWN_NODES = 8  # of those, of nodes the map server has not reported (see _Panoramas)
+_REFRESH_S = 1.0  # how often an idle navigator asks the map server where the robot is
 _ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge its goal id
 # How long the action server keeps an ended goal's result for a late get_result. rclpy's default,
 # 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
@@ -97,6 +100,7 @@ class _Run:
     instruction: str
     max_steps: int
     goal_handle: ServerGoalHandle | None = None
+    sent_ns: int = 0  # when it was sent (topic: the message's source stamp; goal: accepted), for "newest wins"
     preempted: bool = False
     done: threading.Event = field(default_factory=threading.Event)
     finished: bool = False  # claimed by the first _finish (worker, pre-emption or shutdown)
@@ -122,15 +126,21 @@ class _Panorama:
 
 @dataclass
 class _Panoramas:
-    """The latest valid panorama of each node (the most recent _PANORAMA_NODES nodes).
+    """The latest valid panorama of each node, kept per node so that a panorama of some other node
+    (a stray or spoofed publisher) cannot hide the one of the robot's node: a run only reads the
+    panorama of the node it waits for.
 
-    Kept per node so that a panorama of some other node (a stray or spoofed publisher) cannot
-    hide the one of the robot's node: a run only reads the panorama of the node it waits for.
+    Nodes the map server reported in its last edges answer (the robot's node and its neighbours,
+    `known`) are never evicted by others; panoramas of any other id are kept apart, at most
+    _UNKNOWN_NODES of them (one may be the robot's before the map server has answered), so a flood
+    of made-up nodes costs a bounded few and evicts only its own kind.
     """
 
     count: int = 0
     latest_node: str = ""
     rejection: str = ""  # why the last rejected panorama was rejected
+    known: frozenset[str] = frozenset()
+    map_node: str = ""  # the robot's node in the map server's last edges answer
     by_node: OrderedDict[str, _Panorama] = field(default_factory=OrderedDict)
 
     def add(self, node_id: str, heading: float, features: np.ndarray) -> None:
@@ -138,7 +148,18 @@ class _Panoramas:
         self.latest_node = node_id
         self.by_node.pop(node_id, None)
         self.by_node[node_id] = _Panorama(self.count, node_id, heading, features)
-        while len(self.by_node) > _PANORAMA_NODES:
+        self._trim()
+
+    def learn(self, node_id: str, neighbours: list[str]) -> None:
+        """The map server's view: the robot is at `node_id`, which leads to `neighbours`."""
+        self.map_node, self.known = node_id, frozenset([node_id, *neighbours])
+        self._trim()
+
+    def _trim(self) -> None:
+        unknown = [node for node in self.by_node if node not in self.known]  # oldest first
+        for node in unknown[:max(0, len(unknown) - _UNKNOWN_NODES)]:
+            del self.by_node[node]
+        while len(self.by_node) > _PANORAMA_NODES:  # only a node with that many neighbours
             self.by_node.popitem(last=False)
 
     def newer(self, node_id: str, than: int) -> _Panorama | None:
@@ -204,10 +225,11 @@ class Navigator(Node):
         self._action = ActionServer(
             self, FollowInstruction, names.private(names.FOLLOW_INSTRUCTION), self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            handle_accepted_callback=self._on_accepted,
             callback_group=group, feedback_pub_qos_profile=SERVICE_QOS, result_timeout=_RESULT_KEPT_S,
             **ACTION_QOS,
         )
-        self._diag_timer = self.create_timer(diag_period, self._publish_diagnostics, callback_group=group)
+        self._diag_timer = self.create_timer(diag_period, self._on_timer, callback_group=group)
         follow_parameters(self, {
             "max_steps": lambda value: setattr(self, "_max_steps", value),
             "service_timeout_s": lambda value: setattr(self, "_service_timeout", value),
@@ -222,6 +244,13 @@ class Navigator(Node):
         self._active: _Run | None = None
         self._last_outcome = "none yet"
         self._closing = False
+        self._newest_ns = 0  # send time of the newest instruction taken (_submit)
+        self._goal_stamps: dict[bytes, int] = {}  # accepted goals not yet executing: when accepted
+        self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
+        self._refresh_s = -math.inf
+        # No goal is active at start: the latched value replaces whatever a navigator killed
+        # mid-run left in the map server, so teleoperation works again at once.
+        self._active_goal_pub.publish(String(data=""))
         self._worker = threading.Thread(target=self._work, name="navigator-runs", daemon=True)
         self._worker.start()
         if self._policy is not None:
@@ -258,7 +287,7 @@ class Navigator(Node):
         reason = self._panorama_problem(msg)
         with self._lock:
             if reason:
-                self._panos.rejection = f"panorama of node {msg.node_id!r} rejected: {reason}"
+                self._panos.rejection = f"panorama of node {for_log(msg.node_id)} rejected: {reason}"
                 self.get_logger().error(self._panos.rejection)
                 return
             features = np.asarray(msg.features, dtype=np.float32).reshape(NUM_VIEWS, msg.feature_dim)
@@ -266,8 +295,9 @@ class Navigator(Node):
             self._lock.notify_all()
 
     def _panorama_problem(self, msg: Panorama) -> str:
-        if not msg.node_id:
-            return "empty node_id"
+        problem = id_problem(msg.node_id, "node_id")
+        if problem:
+            return problem
         if msg.num_views != NUM_VIEWS:
             return f"num_views is {msg.num_views}, expected {NUM_VIEWS}"
         if msg.feature_dim == 0 or len(msg.features) != msg.num_views * msg.feature_dim:
@@ -285,24 +315,50 @@ class Navigator(Node):
             return f"a feature value of magnitude {largest:.3g} is outside the declared range +-{self._feature_limit:g}"
         return ""
 
-    def _on_instruction(self, msg: String) -> None:
+    def _on_instruction(self, msg: String, info: dict[str, Any]) -> None:
         instruction = read_instruction(msg.data)
-        if not instruction:
-            self.get_logger().error(f"/nav_instruction ignored: {_EMPTY} {for_log(msg.data)}")
+        refusal = self._refusal(instruction, msg.data)
+        if refusal:
+            self.get_logger().error(f"/nav_instruction ignored: {refusal}")
             return
-        self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps))
+        sent = int(info.get("source_timestamp") or time.time_ns())  # the sender's stamp; 0 where rmw has none
+        self._submit(_Run(str(uuid.uuid4()), instruction, self._max_steps, sent_ns=sent))
+
+    def _on_accepted(self, goal_handle: ServerGoalHandle) -> None:
+        """Stamp an accepted goal before it waits for an executor thread, then execute it."""
+        self._goal_stamps[bytes(goal_handle.goal_id.uuid)] = time.time_ns()
+        goal_handle.execute()
 
     def _on_goal(self, goal: FollowInstruction.Goal) -> GoalResponse:
-        if not read_instruction(goal.instruction):
-            self.get_logger().error(f"goal rejected: {_EMPTY} {for_log(goal.instruction)}")
+        refusal = self._refusal(read_instruction(goal.instruction), goal.instruction)
+        if refusal:
+            self.get_logger().error(f"goal rejected: {refusal}")
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
+
+    def _refusal(self, instruction: str, raw: str) -> str:
+        """Why an instruction is refused before it pre-empts anything ("" to accept it).
+
+        Decided from the policy's own tokenizer: text that survives the character rule can still
+        leave nothing but [UNK] or nothing at all (nonspacing marks, invisible letters).
+        """
+        if not instruction:
+            return f"{_EMPTY} {for_log(raw)}"
+        if self._policy is None:
+            return ""  # accepted, and answered with the reason the policy is missing
+        try:
+            self._policy.tokenizer.subwords(instruction)
+        except ValueError as error:
+            return f"{str(error).partition(':')[0]}: {for_log(raw)}"  # the reason, then the text cut
+        return ""
 
     def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
         """Queue the goal as a run and block this executor thread until the worker has ended it."""
         request = goal_handle.request
-        run = _Run(str(uuid.UUID(bytes=bytes(goal_handle.goal_id.uuid))), read_instruction(request.instruction),
-                   int(request.max_steps) or self._max_steps, goal_handle)
+        key = bytes(goal_handle.goal_id.uuid)
+        run = _Run(str(uuid.UUID(bytes=key)), read_instruction(request.instruction),
+                   int(request.max_steps) or self._max_steps, goal_handle,
+                   sent_ns=self._goal_stamps.pop(key, None) or time.time_ns())
         self._submit(run)
         run.done.wait()  # set by _finish, which close() guarantees for every run
         result = run.result
@@ -315,12 +371,24 @@ class Navigator(Node):
         return result
 
     def _submit(self, run: _Run) -> None:
-        """Apply the pre-emption rule and hand the run to the worker."""
+        """Apply the pre-emption rule and hand the run to the worker.
+
+        Newest by send time, not by arrival: topic messages queued behind a later goal (two
+        channels, served by several threads) are older than it and end without pre-empting it.
+        """
         with self._lock:
-            replaced, self._pending = self._pending, run
-            if self._active is not None:
-                self._active.preempted = True
-            self._lock.notify_all()
+            stale = run.sent_ns < self._newest_ns
+            if not stale:
+                self._newest_ns = run.sent_ns
+                replaced, self._pending = self._pending, run
+                if self._active is not None:
+                    self._active.preempted = True
+                self._lock.notify_all()
+        if stale:
+            self.get_logger().warning(f"[{run.goal_id}] instruction {for_log(run.instruction)} ignored: "
+                                      "it was sent before the instruction already taken")
+            self._finish(run, Result.REASON_PREEMPTED, "a newer instruction was already taken")
+            return
         self.get_logger().info(f"[{run.goal_id}] instruction: {for_log(run.instruction)} (max {run.max_steps} steps)")
         if replaced is not None:
             self._finish(replaced, Result.REASON_PREEMPTED, f"replaced by {run.goal_id} before it started")
@@ -459,9 +527,16 @@ class Navigator(Node):
                                 f"map server did not answer {name} within {self._service_timeout:.1f} s")
         response = future.result()
         if not response.success:
-            raise _RunEnded(Result.REASON_ERROR, f"map server: {response.message}")
+            raise _RunEnded(Result.REASON_ERROR, f"map server: {cut(response.message)}")
+        edges = list(response.edges)
+        longest = max([len(response.node_id), *(len(e.target_id) for e in edges)])
+        if longest > MAX_ID_CHARS or not response.node_id:
+            raise _RunEnded(Result.REASON_ERROR, f"map server answered an empty node id or one of {longest} "
+                                                 f"characters (at most {MAX_ID_CHARS})")
         self._robot_position = response.position
-        return response.node_id, list(response.edges)
+        with self._lock:
+            self._panos.learn(response.node_id, [e.target_id for e in edges])
+        return response.node_id, edges
 
     # -- outputs -----------------------------------------------------------------------------------
     def _waypoint(self, run: _Run, edge: Edge) -> Waypoint:
@@ -513,6 +588,38 @@ class Navigator(Node):
         self._last_outcome = f"{run.goal_id}: {_REASONS[reason]}: {message}"
         self._publish_diagnostics()
 
+    def _on_timer(self) -> None:
+        self._refresh_map_view()
+        self._publish_diagnostics()
+
+    def _refresh_map_view(self) -> None:
+        """While idle, ask the map server where the robot is (at most once a _REFRESH_S, one call at
+        a time), so the panorama of the robot's node is protected before the first run and after
+        teleoperation or a reset too."""
+        now = time.monotonic()
+        with self._lock:
+            if self._active is not None or self._pending is not None or now - self._refresh_s < _REFRESH_S:
+                return
+            previous, self._refresh_s = self._refresh, now
+        if previous is not None and not previous.done():  # unanswered for a whole period: give up on it
+            self._edges.remove_pending_request(previous)
+        if self._edges.service_is_ready():
+            future = self._edges.call_async(GetAdjacentEdges.Request(node_id=""))
+            with self._lock:
+                self._refresh = future
+            future.add_done_callback(self._on_map_view)
+
+    def _on_map_view(self, future: Any) -> None:
+        if future.cancelled() or future.exception() is not None:
+            return
+        response = future.result()
+        ids = [response.node_id, *(e.target_id for e in response.edges)]
+        if not response.success or not response.node_id or max(len(i) for i in ids) > MAX_ID_CHARS:
+            return
+        with self._lock:
+            if self._active is None and self._pending is None:  # a run's own answers are newer
+                self._panos.learn(response.node_id, ids[1:])
+
     def _publish_diagnostics(self) -> None:
         with self._lock:
             active, panos = self._active, self._panos
@@ -528,7 +635,7 @@ class Navigator(Node):
             "checkpoint": self._checkpoint, "device": self._device,
             "instruction": for_log(active.instruction) if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
-            "robot_node": panos.latest_node, "last_outcome": self._last_outcome,
+            "robot_node": panos.latest_node, "map_robot_node": panos.map_node, "last_outcome": self._last_outcome,
             "map_server": "available" if self._edges.service_is_ready() else "not available",
             "last_panorama_rejection": panos.rejection,
         }
