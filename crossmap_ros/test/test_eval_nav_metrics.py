@@ -42,6 +42,14 @@ def test_overshoot_and_back_succeeds_with_spl_penalty() -> None:
     assert s.SPL == pytest.approx(6 / 8)
 
 
+def test_stopping_short_inside_the_radius_caps_spl_at_one() -> None:
+    """TL 4 m < the 6 m ideal: SPL = SR * ideal / max(TL, ideal) = 1, not 6/4 (the ideal length
+    is in the denominator's max, as in the reference evaluator)."""
+    s = score_episode(line_distance, ["A", "B", "C"], REFERENCE)
+    assert (s.TL, s.NE, s.SR) == (4.0, 2.0, 1.0)
+    assert s.SPL == 1.0
+
+
 def test_success_threshold_is_strict() -> None:
     x3 = {**X, "E": 3.0}
     s = score_episode(lambda a, b: abs(x3[a] - x3[b]), ["A", "B", "E"], ["A", "B", "E", "D"])

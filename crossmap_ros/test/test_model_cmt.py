@@ -7,6 +7,7 @@ import torch
 
 from crossmap_ros.model.cmt import CrossMapTransformer, NavBatch
 from crossmap_ros.model.config import CMTConfig
+from crossmap_ros.train.losses import path_masking_loss
 
 torch.set_num_threads(1)
 F_DIM = 12
@@ -202,8 +203,25 @@ def test_masked_path_loss_definition() -> None:
             torch.testing.assert_close(
                 out.logits[b, : first[b]], plain.logits[b, : first[b]], atol=1e-5, rtol=0
             )
-    loss = model.masked_path_loss(batch, targets, 0.5, torch.Generator().manual_seed(0))
-    assert loss.ndim == 0 and torch.isfinite(loss)
+
+
+def test_the_path_masking_loss_that_trains_is_pinned() -> None:
+    """train/losses.path_masking_loss, by hand: teacher cross-entropy at every valid unmasked step,
+    plus mask_weight times the cross-entropy of each masked position m against the action taken at
+    step m-1 (targets[:, m-1]) over step m-1's options."""
+    model = CrossMapTransformer(tiny_config()).eval()
+    batch, targets = random_batch(seed=5)
+    mask = model.sample_path_mask(batch, targets, 0.5, torch.Generator().manual_seed(0))
+    assert mask.any() and (targets[:, 1:] != targets[:, :-1]).any()  # the labels' shift matters here
+    out = model(batch, mask_actions=mask)
+    ce = torch.nn.functional.cross_entropy
+    plain = batch.step_mask & (targets != -100) & ~mask
+    rows, steps = mask.nonzero(as_tuple=True)
+    expected = ce(out.logits[plain], targets[plain]) + 0.7 * ce(out.mask_logits[rows, steps], targets[rows, steps - 1])
+    loss = path_masking_loss(model, batch, targets, 0.5, 0.7, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(loss, expected, atol=1e-6, rtol=0)
+    unshifted = ce(out.logits[plain], targets[plain]) + 0.7 * ce(out.mask_logits[rows, steps], targets[rows, steps])
+    assert not torch.isclose(loss, unshifted)  # labelling the masked position with its own step's target
 
 
 def test_path_mask_is_plain_bernoulli_over_eligible_positions() -> None:
@@ -226,10 +244,8 @@ def test_tiny_overfit_with_env_dropout() -> None:
     batch, targets = random_batch(seed=1)
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
 
-    def loss_fn() -> torch.Tensor:
-        logits = model(batch).logits
-        nav = torch.nn.functional.cross_entropy(logits.flatten(0, 1), targets.flatten())
-        return nav + model.masked_path_loss(batch, targets, 0.3)
+    def loss_fn() -> torch.Tensor:  # teacher forcing + path masking, as pre-training trains
+        return path_masking_loss(model, batch, targets, 0.3, 1.0)
 
     first = loss_fn().item()
     for _ in range(60):

@@ -41,6 +41,10 @@ def test_round_trip_and_ranges() -> None:
         assert 0.0 <= back < 2 * math.pi
         assert math.isclose(math.cos(back), math.cos(heading), abs_tol=1e-9)
         assert math.isclose(math.sin(back), math.sin(heading), abs_tol=1e-9)
+        # and the yaw itself is right: R2R's heading points along (sin h, cos h) in (x, y)
+        expected = math.atan2(math.cos(heading), math.sin(heading))
+        assert math.isclose(math.cos(yaw), math.cos(expected), abs_tol=1e-9)
+        assert math.isclose(math.sin(yaw), math.sin(expected), abs_tol=1e-9)
 
 
 def test_the_core_heading_of_an_edge_becomes_its_yaw() -> None:

@@ -19,9 +19,18 @@ def test_cleaning_keeps_the_words() -> None:
     assert read_instruction("gehe zur Küche, bitte") == "gehe zur Küche, bitte"
 
 
-def test_a_huge_instruction_is_cut_far_past_what_the_model_reads() -> None:
+def test_a_huge_instruction_is_cut_far_past_what_the_model_reads(monkeypatch: pytest.MonkeyPatch) -> None:
     cleaned = read_instruction("walk past the sofa " * 55_000)
     assert len(cleaned) <= MAX_INSTRUCTION_CHARS and cleaned.startswith("walk past the sofa walk")
+    # The cost bound: the cleaning never reads more than 2 x MAX_INSTRUCTION_CHARS of a megabyte
+    # instruction (leading whitespace aside), whatever its length.
+    from crossmap_ros.nodes import text
+
+    seen: list[int] = []
+    real = text.clean_instruction
+    monkeypatch.setattr(text, "clean_instruction", lambda value: seen.append(len(value)) or real(value))
+    assert read_instruction(" " * 10 + "go " * 1_000_000) == read_instruction("go " * 3000)
+    assert seen and max(seen) <= 2 * MAX_INSTRUCTION_CHARS
 
 
 def test_log_text_is_cut_and_says_how_long_it_was() -> None:

@@ -26,7 +26,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-SUCCESS_RADIUS_M = 3.0
+from crossmap_ros.eval.success import SUCCESS_DISTANCE
+
 DEMO_EPISODES = 5
 PICK_RULE = "the first instruction of the first val_unseen episode of each house, houses in file order"
 
@@ -307,7 +308,7 @@ def _run_episode(client: Any, world: Any, episode: Any, number: int) -> dict[str
         raise DemoError("the navigator rejected the goal (see logs/navigator.log)")
     path = list(result.path)
     error = graph.distance(path[-1], episode.path[-1]) if path else float("inf")
-    success = error < SUCCESS_RADIUS_M
+    success = error < SUCCESS_DISTANCE
     print(f"  outcome: {'SUCCESS' if success else 'failure'} | NE {error:.2f} m | "
           f"{len(path) - 1} moves, {result.path_length:.1f} m | ended: {result.message}")
     description = client.describe_path([])
@@ -368,8 +369,8 @@ def _draw_panel(ax: Any, plt: Any, graph: Any, record: dict, floor_of: dict[str,
         ax.scatter(*graph.position(start)[:2], s=90, color="black", zorder=6, label="start")
     if floor_of[goal] == f:
         gx, gy = graph.position(goal)[:2]
-        ax.add_patch(plt.Circle((gx, gy), SUCCESS_RADIUS_M, color="#2ca02c", alpha=0.15, zorder=4,
-                                label=f"goal radius {SUCCESS_RADIUS_M:.0f} m"))
+        ax.add_patch(plt.Circle((gx, gy), SUCCESS_DISTANCE, color="#2ca02c", alpha=0.15, zorder=4,
+                                label=f"goal radius {SUCCESS_DISTANCE:.0f} m"))
         ax.scatter([gx], [gy], s=160, marker="*", color="#2ca02c", edgecolor="black", zorder=6, label="goal")
     verdict = "SUCCESS" if run_info["success"] else "failure"
     ax.set_title(f"{number}. {episode.scan[:10]} path {episode.path_id}, floor {f}: {verdict}, "

@@ -22,13 +22,12 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 import numpy as np
 
+from crossmap_ros.eval.success import SUCCESS_DISTANCE
 from crossmap_ros.eval.trajectories import index_instructions, validate_trajectory
 from crossmap_ros.world.graph import NavGraph
 from crossmap_ros.world.r2r import Episode
 
 DistanceFn = Callable[[str, str], float]
-SUCCESS_DISTANCE = 3.0
-"""Success threshold in metres for SR, OSR, SDTW and the DTW/CLS normalisers."""
 METRIC_KEYS: tuple[str, ...] = ("SR", "OSR", "SPL", "nDTW", "SDTW", "CLS", "TL", "NE", "OE")
 
 

@@ -8,7 +8,6 @@ candidate edges, F view feature size, L = 42 tokens, D = config.hidden.
              cand_mask (B,T,C) bool, action_inputs (B,T,F+5), step_mask (B,T) bool)
     model = CrossMapTransformer(config, pretrained_words=None)
     model(batch, mask_actions=None) -> NavOutput(logits (B,T,1+C), o_a (B,T,D), mask_logits)
-    model.masked_path_loss(batch, targets (B,T), mask_prob=0.15, generator=None) -> scalar
     model.encode_text(input_ids, attention_mask) -> TextMemory
     model.step(text, views (B,36,F), view_angles (B,36,4), cand_feats (B,C,F),
                cand_angles (B,C,5), cand_mask (B,C), action_input (B,F+5), cache=None)
@@ -42,7 +41,9 @@ Changes since the first commit: class attribute `supports_path_masking` (True he
 the Seq2Seq baseline, which has the same interface otherwise); public `action_features` (o_a of
 an action-token sequence alone, what the speaker reads), which the speaker used to rebuild from
 the decoder's private parts; its `trainable` switch (DBT's mutual training); `sample_path_mask`
-no longer forces one mask per episode; the `word_attention` option (the decoder also attends
+no longer forces one mask per episode; `masked_path_loss` removed (it never trained: the one
+path-masking loss is `train/losses.path_masking_loss`, which scores masking and teacher forcing in
+one forward); the `word_attention` option (the decoder also attends
 to the word states; off by default, so the paper's model and old checkpoints are unchanged) and
 its `word_attention_layer` (where in the decoder; old checkpoints keep the second layer).
 """
@@ -338,20 +339,6 @@ class CrossMapTransformer(nn.Module):
         eligible[:, 1:] = batch.step_mask[:, 1:].bool() & (targets[:, :-1] >= 1)
         r = torch.rand(b, t, generator=generator, device=generator.device if generator else None)
         return eligible & (r.to(targets.device) < mask_prob)
-
-    def masked_path_loss(
-        self, batch: NavBatch, targets: torch.Tensor, mask_prob: float = 0.15,
-        generator: torch.Generator | None = None,
-    ) -> torch.Tensor:
-        """Cross-entropy of the masked ground-truth actions (mean over masked positions)."""
-        mask = self.sample_path_mask(batch, targets, mask_prob, generator)
-        out = self(batch, mask_actions=mask)
-        assert out.mask_logits is not None
-        prev_targets = torch.cat([torch.full_like(targets[:, :1], -100), targets[:, :-1]], dim=1)
-        labels = prev_targets.masked_fill(~mask, -100)
-        if not mask.any():  # nothing masked: zero loss that keeps the graph
-            return out.mask_logits.nan_to_num(0.0, 0.0, 0.0).sum() * 0.0
-        return F.cross_entropy(out.mask_logits.flatten(0, 1), labels.flatten(), ignore_index=-100)
 
     # ----- step-by-step rollout -------------------------------------------------------------
     def step(

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from crossmap_ros.model import registry
 from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
-from crossmap_ros.model.contract import ABLATIONS, MAX_STEPS  # ABLATIONS: the trainer's --ablation choices
+from crossmap_ros.model.contract import ABLATIONS, MAX_STEPS  # noqa: F401  (ABLATIONS: the trainer's --ablation choices)
 from crossmap_ros.train.run_config import RunConfig
 
 if TYPE_CHECKING:

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from crossmap_ros.eval.success import SUCCESS_DISTANCE
 from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
@@ -78,7 +79,7 @@ class DBTConfig(RunConfig):
     """Paths per val split for per-epoch speaker evaluation (greedy decoding)."""
     final_episodes: int = 600
     final_paths: int = 200
-    success_radius: float = 3.0
+    success_radius: float = SUCCESS_DISTANCE
     checkpoint_every: int = 50
     seed: int = 0
     precision: str = "auto"

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from crossmap_ros.eval.nav_metrics import DistanceFn, score_episode
+from crossmap_ros.eval.success import SUCCESS_DISTANCE
 from crossmap_ros.eval.spice_approx import spice_approx
 from crossmap_ros.model.config import MAX_TOKENS
 from crossmap_ros.model.language import InstructionTokenizer
@@ -36,7 +37,7 @@ UNLABELED_PREFIX = "train"
 
 
 def success_mask(tables: WorldTables, trajectories: Sequence[dict], goals: Sequence[tuple[str, str]],
-                 radius: float = 3.0) -> np.ndarray:
+                 radius: float = SUCCESS_DISTANCE) -> np.ndarray:
     """(B,) bool: the trajectory's final node lies within `radius` metres (shortest path) of its goal."""
     finals = np.asarray([tables.index[(scan, traj["trajectory"][-1][0])]
                          for traj, (scan, _) in zip(trajectories, goals)], dtype=np.int64)
@@ -45,7 +46,7 @@ def success_mask(tables: WorldTables, trajectories: Sequence[dict], goals: Seque
 
 
 def speaker_rows_mask(tables: WorldTables, trajectories: Sequence[dict], episodes: Sequence[Episode],
-                      radius: float = 3.0, min_ndtw: float = 0.8) -> np.ndarray:
+                      radius: float = SUCCESS_DISTANCE, min_ndtw: float = 0.8) -> np.ndarray:
     """(B,) bool: the rollout reached its goal (`success_mask`) by the route its instruction
     describes (nDTW to the reference path >= min_ndtw, as `eval.nav_metrics` scores it).
 
