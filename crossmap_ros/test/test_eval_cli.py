@@ -34,7 +34,7 @@ def run_eval(paths: dict[str, Path], entries: list[dict[str, object]],
              out: Path | None = None) -> int:
     trajectories = paths["root"] / "trajectories.json"
     trajectories.write_text(json.dumps(entries))
-    argv = ["eval", "--connectivity", str(paths["conn"]), "--split", str(paths["split"]),
+    argv = ["eval", "--connectivity", str(paths["conn"]), "--episodes", str(paths["split"]),
             "--trajectories", str(trajectories)]
     return main(argv + (["--out", str(out)] if out else []))
 
@@ -85,3 +85,18 @@ def test_real_data_matches_the_reference(shared_data: Path, tmp_path: Path,
         assert all(episode[k] == pytest.approx(expected[k], abs=1e-6) for k in METRIC_KEYS)
     mean_spl = sum(r["metrics"]["SPL"] for r in chosen.values()) / len(chosen)
     assert printed["SPL"] == pytest.approx(mean_spl, abs=1e-9)
+
+
+def test_split_names_a_split_and_episodes_names_a_file(tiny: dict[str, Path], tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    """One meaning per flag: --split a split of --world, --episodes the file --trajectories scores against."""
+    trajectories = tmp_path / "t.json"
+    trajectories.write_text(json.dumps(submission({"7_0": ["A", "B"]})))
+    assert main(["eval", "--connectivity", str(tiny["conn"]), "--split", str(tiny["split"]),
+                 "--trajectories", str(trajectories)]) == 2
+    assert "give the R2R episode file as --episodes" in capsys.readouterr().err
+    assert main(["eval", "--agent", "shortest", "--world", str(tmp_path), "--episodes", str(tiny["split"]),
+                 "--out", str(tmp_path / "o.json")]) == 2
+    assert "--checkpoint and --agent take --split" in capsys.readouterr().err
+    assert main(["eval", "--agent", "shortest", "--world", str(tmp_path), "--out", str(tmp_path / "o.json")]) == 2
+    assert "need --split" in capsys.readouterr().err

@@ -59,7 +59,7 @@ def test_eval_checks_out_before_scoring(tmp_path: Path, monkeypatch: pytest.Monk
     traj = tmp_path / "t.json"
     traj.write_text(json.dumps([]))
     monkeypatch.setattr("crossmap_ros.commands.eval.load_submission", _never)
-    assert main(["eval", "--connectivity", str(tmp_path), "--split", str(tmp_path / "R2R_x.json"),
+    assert main(["eval", "--connectivity", str(tmp_path), "--episodes", str(tmp_path / "R2R_x.json"),
                  "--trajectories", str(traj), "--out", str(blocker / "eval.json")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
     monkeypatch.setattr("crossmap_ros.train.evaluate.run_agent_eval", _never)

@@ -27,9 +27,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "aggregate metrics as JSON.")
     parser.add_argument("--connectivity", type=Path,
                         help="folder of <scan>_connectivity.json files (--trajectories mode)")
-    parser.add_argument("--split", required=True,
-                        help="R2R episode file (R2R_<split>.json) with --trajectories; "
-                             "a split name (val_unseen ...) of --world otherwise")
+    parser.add_argument("--split", help="--checkpoint/--agent: a split name of --world (val_unseen, ...)")
+    parser.add_argument("--episodes", type=Path,
+                        help="--trajectories: the R2R episode file to score against (R2R_<split>.json)")
     mode = parser.add_mutually_exclusive_group(required=True)
     mode.add_argument("--trajectories", type=Path,
                       help='R2R submission file: [{"instr_id", "trajectory": [[vp, heading, elev], ...]}]')
@@ -49,10 +49,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_eval(args: argparse.Namespace) -> int:
     """Dispatch on the mode."""
     if args.trajectories is not None:
-        if args.connectivity is None:
-            raise ValueError("--trajectories needs --connectivity")
-        args.split = Path(args.split)
+        if args.split is not None:
+            raise ValueError("--split names a split of --world; with --trajectories give the R2R episode "
+                             "file as --episodes")
+        if args.connectivity is None or args.episodes is None:
+            raise ValueError("--trajectories needs --connectivity and --episodes")
         return run_trajectory_eval(args)
+    if args.episodes is not None:
+        raise ValueError("--episodes is the R2R file of --trajectories; --checkpoint and --agent take --split")
+    if args.split is None:
+        raise ValueError("--checkpoint and --agent need --split (a split name of --world)")
     return run_agent_eval(args)
 
 
@@ -75,7 +81,7 @@ def run_trajectory_eval(args: argparse.Namespace) -> int:
     """Score the trajectory file against the split; print the aggregate, optionally write --out."""
     if args.out is not None:
         check_output_file(args.out)
-    episodes = load_r2r(args.split)
+    episodes = load_r2r(args.episodes)
     trajectories = load_submission(args.trajectories)
     by_instr = index_instructions(episodes)
     scans = sorted({by_instr[i].scan for i in trajectories if i in by_instr})

@@ -45,15 +45,6 @@ def default_speaker() -> Path:
     return shipped_model_dir() / "speaker"
 
 
-def is_shipped() -> bool:
-    """Whether a shipped model is available (for callers that fall back, e.g. tests that skip)."""
-    try:
-        shipped_model_dir()
-    except ShippedModelMissing:
-        return False
-    return True
-
-
 def resolve_checkpoints(cmt: str | Path | None, speaker: str | Path | None = None) -> tuple[Path, Path | None]:
     """(CMT, speaker) folders: the shipped pair when no CMT is given, else the given ones
     (speaker None: the describer's default, CMT/speaker)."""

@@ -94,10 +94,6 @@ class NavGraph:
         self._node(b)
         return float(self._from(a)[0].get(b, math.inf))
 
-    def distances_from(self, a: str) -> dict[str, float]:
-        """Shortest-path lengths from `a` to every reachable viewpoint (do not mutate)."""
-        return self._from(a)[0]
-
     def shortest_path(self, a: str, b: str) -> list[str]:
         """Viewpoints of a shortest path from a to b, both ends included."""
         self._node(b)
