@@ -32,7 +32,7 @@ from crossmap_interfaces.msg import Panorama  # noqa: E402
 
 Result = FollowInstruction.Result
 ADJACENT = {frozenset(edge) for edge in EDGES}
-LONG = " ".join(["walk past the sofa and the lamp"] * 8)  # > 40 subwords
+LONG = " ".join(["walk past the sofa and the lamp"] * 8)  # > 40 subwords, the test checkpoint's width
 
 
 @pytest.fixture(scope="module")

@@ -41,8 +41,9 @@ class CandidateEdge:
 
 @dataclass(frozen=True)
 class ResetInfo:
-    truncated: bool  # the instruction had more than 40 subwords and was cut
+    truncated: bool  # the instruction had more than `max_subwords` subwords and was cut
     num_tokens: int  # including CLS and SEP
+    max_subwords: int  # what this model reads: its contract's max_tokens less CLS and SEP
 
 
 @dataclass(frozen=True)
@@ -188,7 +189,7 @@ class NavigationPolicy:
         self._cache = None
         self._action = torch.zeros(1, self.config.view_dim + 5, device=self.device, dtype=self.dtype)
         self._finished = False
-        return ResetInfo(enc.truncated[0], enc.num_tokens[0])
+        return ResetInfo(enc.truncated[0], enc.num_tokens[0], self.contract.max_tokens - 2)
 
     def _check(self, panorama: np.ndarray, robot_heading: float, edges: Sequence[CandidateEdge]):
         f = self.config.view_dim

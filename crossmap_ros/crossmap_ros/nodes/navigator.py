@@ -433,8 +433,9 @@ class Navigator(Node):
         info = self._policy.reset(run.instruction)
         notes = ""
         if info.truncated:
-            notes = " (instruction truncated to its first 40 subwords)"
-            self.get_logger().warning(f"[{run.goal_id}] instruction longer than 40 subwords: truncated")
+            notes = f" (instruction truncated to its first {info.max_subwords} subwords)"
+            self.get_logger().warning(f"[{run.goal_id}] instruction longer than {info.max_subwords} subwords: "
+                                      "truncated")
         # The map server says where the robot is; the panorama must be of that node (a reset or
         # an arrival may still be in flight, or a stray publisher may have sent another node's).
         start, edges = self._adjacent_edges("")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from crossmap_ros.model.instruction_text import clean_instruction
 
-MAX_INSTRUCTION_CHARS = 4096  # far past the 40 subwords the model reads, so nothing it uses is lost
+MAX_INSTRUCTION_CHARS = 4096  # far past what a model reads (its contract's max_tokens: 42 or 64 here)
 LOG_CHARS = 200  # the most of any outside text a log line or a diagnostics value shows
 MAX_ID_CHARS = 256  # node, goal and scan ids: Matterport's are 32 characters, a UUID 36
 MAX_PATH_NODES = 1000  # nodes of one path a describe request may name
@@ -22,8 +22,8 @@ def read_instruction(text: str) -> str:
 
     Cleaned by the model's rule (model/instruction_text.py: control characters separate words,
     zero-width ones vanish, whitespace collapses), reading at most 2 x MAX_INSTRUCTION_CHARS after
-    leading whitespace and keeping MAX_INSTRUCTION_CHARS: the model reads its first 40 subwords
-    only, and a megabyte instruction must not cost a second in every callback. (A NUL cannot
+    leading whitespace and keeping MAX_INSTRUCTION_CHARS: the model reads the first max_tokens - 2
+    subwords only (its contract, model/contract.py), and a megabyte instruction must not cost a second in every callback. (A NUL cannot
     arrive: a ROS string ends at NUL on the sender's side; CrossMapClient refuses one.)
     """
     return clean_instruction(text.lstrip()[: 2 * MAX_INSTRUCTION_CHARS])[:MAX_INSTRUCTION_CHARS]
