@@ -80,9 +80,44 @@ def _train_args(out: Path, *flags: str) -> argparse.Namespace:
 def test_nav_resume_reads_todays_run_json(tmp_path: Path) -> None:
     (tmp_path / "run.json").write_text(json.dumps({"model": "seq2seq", "ablation": "no_vision", "world": "w",
                                                    "world_size": 1, "train_config": OLD_TRAIN, "model_config": {}}))
-    config, model, ablation = train_command.resolve_config(_train_args(tmp_path, "--resume", "--updates", "30001"))
+    config, model, ablation, changes = train_command.resolve_config(
+        _train_args(tmp_path, "--resume", "--updates", "30001"))
     assert (model, ablation, config.updates) == ("seq2seq", "no_vision", 30001)
     assert dataclasses.replace(config, updates=30000) == dataclasses.replace(preset("paper"), precision="bf16")
+    assert changes == {"updates": [30000, 30001]}
+
+
+@pytest.mark.parametrize("flags, refused", [
+    (["--seed", "3"], "--seed 3: the run in"), (["--batch-size", "8"], "--batch-size 8"),
+    (["--betas", "0.9", "0.999"], "--betas"), (["--pretrain-updates", "5"], "--pretrain-updates 5"),
+    (["--finetune-teacher-mix", "0.25"], "--finetune-teacher-mix"), (["--language-augment", "0.5"], "--language-augment"),
+    (["--model", "cmt"], "--model cmt: the run in"), (["--ablation", "none"], "--ablation none"),
+    (["--eval-episodes", "7"], "--eval-episodes 7"),
+])
+def test_nav_resume_refuses_every_recipe_change_by_name(tmp_path: Path, flags: list[str], refused: str) -> None:
+    """One rule (commands/resume_rule.py): the recorded recipe is kept; --seed, --betas, --model and
+    the rest used to be applied, or dropped, silently."""
+    (tmp_path / "run.json").write_text(json.dumps({"model": "seq2seq", "ablation": "no_vision", "world": "w",
+                                                   "world_size": 1, "train_config": OLD_TRAIN, "model_config": {}}))
+    with pytest.raises(ValueError, match=refused):
+        train_command.resolve_config(_train_args(tmp_path, "--resume", *flags))
+    same = train_command.resolve_config(_train_args(tmp_path, "--resume", "--seed", "0", "--batch-size", "50"))
+    assert same[3] == {}  # a flag that repeats the record changes nothing
+
+
+def test_allowed_resume_changes_are_recorded_in_run_json(tmp_path: Path) -> None:
+    from crossmap_ros.commands.resume_rule import record_history
+    from crossmap_ros.train.run_folder import RunFolder
+
+    (tmp_path / "run.json").write_text(json.dumps({"model": "cmt", "ablation": "none", "world": "w",
+                                                   "world_size": 1, "train_config": OLD_TRAIN, "model_config": {}}))
+    _, _, _, changes = train_command.resolve_config(_train_args(tmp_path, "--resume", "--lr", "1e-4",
+                                                                "--precision", "auto", "--eval-every", "50"))
+    assert changes == {"lr": [0.0005, 1e-4], "precision": ["bf16", "auto"], "eval_every": [250, 50]}
+    record_history(tmp_path, changes)
+    RunFolder(tmp_path, {}, "state").write_run({"model": "cmt", "train_config": {}})  # the loop rewrites it
+    history = json.loads((tmp_path / "run.json").read_text())["history"]
+    assert len(history) == 1 and history[0]["changed"]["lr"] == [0.0005, 1e-4]
 
 
 def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -110,6 +145,16 @@ def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch
     for phase, out in (("dbt", dbt_out), ("speaker", speaker_out)):
         assert main(["train", "--phase", phase, "--world", str(tmp_path), "--out", str(out), "--resume"]) == 0
     assert seen == {"DBTConfig": dbt_preset("tiny", **DBTConfig.BEFORE_FIELD), "SpeakerRunConfig": SpeakerRunConfig(precision="bf16")}
+    # the same rule as the nav phase: recipe flags refused by name, the allowed ones applied and recorded
+    base = ["train", "--world", str(tmp_path), "--resume"]
+    assert main([*base, "--phase", "dbt", "--out", str(dbt_out), "--seed", "5"]) == 2
+    assert main([*base, "--phase", "dbt", "--out", str(dbt_out), "--variant", "type2"]) == 2
+    assert main([*base, "--phase", "speaker", "--out", str(speaker_out), "--speaker-features", "raw_actions"]) == 2
+    assert main([*base, "--phase", "dbt", "--out", str(dbt_out), "--variant", "dbt", "--lr", "1e-4"]) == 0
+    assert seen["DBTConfig"].lr == 1e-4
+    assert json.loads((dbt_out / "run.json").read_text())["history"][0]["changed"] == {"lr": [0.0005, 1e-4]}
+    assert main([*base, "--phase", "speaker", "--out", str(speaker_out), "--updates", "7"]) == 0
+    assert seen["SpeakerRunConfig"].updates == 7
 
 
 def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

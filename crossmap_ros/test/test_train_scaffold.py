@@ -40,8 +40,8 @@ def test_run_folder_fresh_start_resume_and_logs(tmp_path: Path) -> None:
     folder.truncate_logs(2)
     assert [r["update"] for r in folder.open_logs()["train.csv"].rows()] == ["1", "2"]
     folder.write_results({"SR": 1.0})
-    folder.clear()
-    assert sorted(p.name for p in folder.out.iterdir()) == ["last", "run.json"]
+    folder.clear()  # a fresh start: its own run.json follows, no stale record or history in between
+    assert sorted(p.name for p in folder.out.iterdir()) == ["last"]
 
 
 def test_run_folder_keeps_the_old_state_when_a_checkpoint_fails(tmp_path: Path) -> None:

@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from crossmap_ros.commands.resume_rule import HELP as RESUME_HELP
+from crossmap_ros.commands.resume_rule import apply_on_resume, record_history
 from crossmap_ros.commands.train_dbt import add_dbt_arguments
 from crossmap_ros.commands.train_speaker import add_speaker_arguments
 from crossmap_ros.model.config import PRECISIONS
@@ -37,8 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", required=True, type=Path, help="world directory (crossmap world make)")
     parser.add_argument("--out", required=True, type=Path, help="run folder: logs, checkpoints, results")
     parser.add_argument("--config", default="small", choices=sorted(PRESETS), help="training preset")
-    parser.add_argument("--model", default="cmt", choices=MODEL_KINDS)
-    parser.add_argument("--ablation", default="none", choices=ABLATIONS)
+    parser.add_argument("--model", choices=MODEL_KINDS, help="navigation model (default cmt)")
+    parser.add_argument("--ablation", choices=ABLATIONS, help="input ablation (default none)")
     length = parser.add_mutually_exclusive_group()
     length.add_argument("--updates", type=int, help="total optimizer updates (overrides the preset)")
     length.add_argument("--epochs", type=float, help="total epochs over the training instructions")
@@ -64,7 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--language-augment", type=_probability,
                         help="probability of a spoken-style rewrite of each training instruction (train/augment.py)")
     parser.add_argument("--max-minutes", type=float, help="stop cleanly after this much training time")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out (its config is kept)")
+    parser.add_argument("--resume", action="store_true", help=RESUME_HELP)
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, mps ...")
     parser.add_argument("--precision", choices=PRECISIONS,
                         help="auto (the default: bf16 autocast where the CPU has bf16 units or the GPU "
@@ -110,21 +112,28 @@ def _count_instructions(world: Path) -> int:
     return sum(len(item["instructions"]) for item in data)
 
 
-def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
-    """The run's config, model and ablation: from run.json when resuming, else preset + flags."""
+def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str, dict[str, list[Any]]]:
+    """The run's config, model, ablation and the changes a resume made: from run.json when
+    resuming (under commands/resume_rule.py's rule), else preset + flags."""
     run = saved_run(args.out, args.resume)
+    given = {name: getattr(args, name) for name in _OVERRIDES}
+    given["betas"] = None if args.betas is None else tuple(args.betas)
+    changes: dict[str, list[Any]] = {}
     if run is not None:
         config, model, ablation = TrainConfig.from_dict(run["train_config"]), run["model"], run["ablation"]
+        for flag, chosen, recorded in (("--model", args.model, model), ("--ablation", args.ablation, ablation)):
+            if chosen is not None and chosen != recorded:
+                raise ValueError(f"{flag} {chosen}: the run in {args.out} was started with {recorded}")
+        if args.epochs is not None:
+            given["updates"] = _epochs_to_updates(args, config.batch_size)
+        config, changes = apply_on_resume(config, given, args.out, {"updates": "--updates/--epochs"})
     else:
-        config, model, ablation = preset(args.config), args.model, args.ablation
-        if args.betas is not None:
-            config.betas = tuple(args.betas)
-    for name in _OVERRIDES:
-        if getattr(args, name) is not None:
-            setattr(config, name, getattr(args, name))
-    if args.epochs is not None:
-        world_size = int(os.environ.get("WORLD_SIZE", args.nproc))
-        config.updates = math.ceil(args.epochs * _count_instructions(args.world) / (config.batch_size * world_size))
+        config, model, ablation = preset(args.config), args.model or "cmt", args.ablation or "none"
+        for name, value in given.items():
+            if value is not None:
+                setattr(config, name, value)
+        if args.epochs is not None:
+            config.updates = _epochs_to_updates(args, config.batch_size)
     if args.max_tokens is not None:
         if run is not None and config.max_tokens != args.max_tokens:
             raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with "
@@ -139,9 +148,14 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str]:
             raise ValueError(f"--model-set {name}={value!r}: the run in {args.out} was started with "
                              f"{config.model_overrides[name]!r}")
         config.model_overrides[name] = value
-    if config.pretrain_updates > config.updates:
-        config = dataclasses.replace(config, pretrain_updates=config.updates)
-    return config.validate(), model, ablation
+    # pretrain_updates stays as asked even when the run is shorter (then every update pre-trains),
+    # so a resume that extends the run reaches the same phase boundary as an uninterrupted run.
+    return config.validate(), model, ablation, changes
+
+
+def _epochs_to_updates(args: argparse.Namespace, batch_size: int) -> int:
+    world_size = int(os.environ.get("WORLD_SIZE", args.nproc))
+    return math.ceil(args.epochs * _count_instructions(args.world) / (batch_size * world_size))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -158,7 +172,9 @@ def run(args: argparse.Namespace) -> int:
         return run_speaker(args)
     from crossmap_ros.train.trainer import RunOptions, train
 
-    config, model, ablation = resolve_config(args)
+    config, model, ablation, changes = resolve_config(args)
+    if int(os.environ.get("RANK", "0")) == 0:
+        record_history(args.out, changes)
     options = RunOptions(world=args.world, out=args.out, model=model, ablation=ablation, device=args.device,
                          resume=args.resume, max_minutes=args.max_minutes, threads=args.threads,
                          progress=not args.no_progress)

@@ -15,10 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 
+from crossmap_ros.commands.resume_rule import apply_on_resume, record_history
 from crossmap_ros.train.dbt.config import DBT_PRESETS, VARIANTS, DBTConfig, dbt_preset
 from crossmap_ros.train.run_folder import saved_run
 
 PHASES = ("nav", "dbt", "speaker")
+FLAGS = {"epochs": "--dbt-epochs", "mutual": "--frozen-o-a", "speaker_gt_paths": "--speaker-gt-paths"}
+"""The flag a user types for the DBT config fields whose names differ from it."""
 
 
 def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,8 +31,8 @@ def add_dbt_arguments(parser: argparse.ArgumentParser) -> None:
                             "back-translation, or one of its ablations (--variant); speaker: a "
                             "speaker alone, for a trained CMT (--cmt)")
     group.add_argument("--dbt-config", default="small", choices=sorted(DBT_PRESETS), help="DBT preset")
-    group.add_argument("--variant", default="dbt", choices=VARIANTS,
-                       help="dbt (full CMT), type1 (no DBT, no path masking), type2 (no DBT), "
+    group.add_argument("--variant", choices=VARIANTS,
+                       help="dbt (full CMT; the default), type1 (no DBT, no path masking), type2 (no DBT), "
                             "bt (BT-only: separate speaker, one augmentation)")
     group.add_argument("--lam", type=float, help="SPICE_approx threshold lambda on 0..100 (default 20)")
     group.add_argument("--dbt-epochs", type=int, help="DBT epochs after pre-training")
@@ -58,19 +61,22 @@ def run_dbt(args: argparse.Namespace) -> int:
     from crossmap_ros.train.dbt.run import DBTRun
 
     saved = saved_run(args.out, args.resume)
+    overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
+                 "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
+                 "finetune_teacher_mix": args.finetune_teacher_mix,
+                 "finetune_teacher_weight": args.finetune_teacher_weight,
+                 "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction,
+                 "speaker_gt_paths": True if args.speaker_gt_paths else None, "precision": args.precision}
+    changes: dict[str, list] = {}
     if saved is not None:
-        config = DBTConfig.from_dict(saved["dbt_config"])
+        config, changes = apply_on_resume(DBTConfig.from_dict(saved["dbt_config"]), overrides, args.out, FLAGS)
     else:
-        if args.variant != "dbt" and (args.frozen_o_a or args.speaker_gt_paths):
+        variant = args.variant or "dbt"
+        if variant != "dbt" and (args.frozen_o_a or args.speaker_gt_paths):
             raise SystemExit(f"crossmap train: --frozen-o-a and --speaker-gt-paths change the CMS of "
-                             f"--variant dbt; --variant {args.variant} has no CMS")
-        overrides = {"variant": args.variant, "seed": args.seed, "batch_size": args.batch_size,
-                     "lr": args.lr, "lam": args.lam, "epochs": args.dbt_epochs,
-                     "finetune_teacher_mix": args.finetune_teacher_mix,
-                     "finetune_teacher_weight": args.finetune_teacher_weight,
-                     "mutual": False if args.frozen_o_a else None, "human_fraction": args.human_fraction,
-                     "speaker_gt_paths": True if args.speaker_gt_paths else None, "precision": args.precision}
+                             f"--variant dbt; --variant {variant} has no CMS")
         config = dbt_preset(args.dbt_config, **{k: v for k, v in overrides.items() if v is not None})
+    record_history(args.out, changes)
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,
                  max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)
     results = run.run()

@@ -12,10 +12,10 @@ The shared flags (--world, --out, --updates, --eval-every, --checkpoint-every, -
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 
+from crossmap_ros.commands.resume_rule import apply_on_resume, record_history
 from crossmap_ros.train.run_folder import saved_run
 from crossmap_ros.train.speaker.config import FEATURES, SPEAKER_SIZES, SpeakerRunConfig
 
@@ -23,9 +23,9 @@ from crossmap_ros.train.speaker.config import FEATURES, SPEAKER_SIZES, SpeakerRu
 def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("speaker alone (--phase speaker)")
     group.add_argument("--cmt", type=Path, help="trained CMT checkpoint whose o_a the CMS reads")
-    group.add_argument("--speaker-features", default="cmt_o_a", choices=FEATURES,
-                       help="cmt_o_a: the CMS (alternating masks); raw_actions: Speaker-Follower style")
-    group.add_argument("--speaker-size", default="small", choices=SPEAKER_SIZES)
+    group.add_argument("--speaker-features", choices=FEATURES,
+                       help="cmt_o_a (the default): the CMS (alternating masks); raw_actions: Speaker-Follower style")
+    group.add_argument("--speaker-size", choices=SPEAKER_SIZES, help="speaker size (default small)")
     group.add_argument("--eval-paths", type=int, help="paths per val split in periodic evaluation")
 
 
@@ -35,17 +35,18 @@ def run_speaker(args: argparse.Namespace) -> int:
 
     cmt = args.cmt
     saved = saved_run(args.out, args.resume)
-    if saved is not None:
-        config = SpeakerRunConfig.from_dict(saved["speaker_config"])
-        if args.updates is not None:  # extend a finished run, or end a time-boxed one where it is
-            config = dataclasses.replace(config, updates=args.updates)
+    overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,
+                 "eval_every": args.eval_every, "eval_paths": args.eval_paths,
+                 "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
+                 "lr": args.lr, "seed": args.seed, "precision": args.precision}
+    changes: dict[str, list] = {}
+    if saved is not None:  # --updates may extend a finished run, or end a time-boxed one where it is
+        config, changes = apply_on_resume(SpeakerRunConfig.from_dict(saved["speaker_config"]), overrides, args.out,
+                                          {"features": "--speaker-features", "size": "--speaker-size"})
         cmt = Path(saved["cmt"]) if saved.get("cmt") else None
     else:
-        overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,
-                     "eval_every": args.eval_every, "eval_paths": args.eval_paths,
-                     "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
-                     "lr": args.lr, "seed": args.seed, "precision": args.precision}
         config = SpeakerRunConfig(**{k: v for k, v in overrides.items() if v is not None})
+    record_history(args.out, changes)
     run = SpeakerRun(config, args.world, args.out, cmt, device=args.device, resume=args.resume,
                      max_minutes=args.max_minutes, progress=not args.no_progress, threads=args.threads)
     results = run.run()

@@ -50,8 +50,8 @@ class RunFolder:
         return resume and (self.last / self.state_file).is_file()
 
     def clear(self) -> None:
-        """Remove an earlier run's logs and results (a fresh start in a used folder)."""
-        for name in (*self.log_fields, RESULTS_JSON):
+        """Remove an earlier run's record, logs and results (a fresh start in a used folder)."""
+        for name in (*self.log_fields, RESULTS_JSON, RUN_JSON):
             (self.out / name).unlink(missing_ok=True)
 
     def truncate_logs(self, update: int) -> None:
@@ -65,7 +65,10 @@ class RunFolder:
         return {name: CsvLog(self.out / name, fields) for name, fields in self.log_fields.items()}
 
     def write_run(self, run: dict[str, Any]) -> None:
-        write_text_atomic(self.out / RUN_JSON, json.dumps(run, indent=1))
+        """run.json; the "history" of resumes already recorded there (commands/resume_rule.py) is kept."""
+        path = self.out / RUN_JSON
+        history = json.loads(path.read_text()).get("history") if path.is_file() else None
+        write_text_atomic(path, json.dumps({**run, **({"history": history} if history else {})}, indent=1))
 
     def write_results(self, results: dict[str, Any]) -> None:
         write_text_atomic(self.out / RESULTS_JSON, json.dumps(results, indent=1))
