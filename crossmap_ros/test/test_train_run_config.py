@@ -190,3 +190,12 @@ def test_the_block_builds_adam_and_clips() -> None:
         model.weight.grad = torch.tensor([[18.0, 24.0]])
         dataclasses.replace(preset("tiny"), grad_clip=clip).clip_gradients(model)
         assert float(model.weight.grad.norm()) == pytest.approx(norm, rel=1e-4)
+
+
+@pytest.mark.parametrize("phase", ["dbt", "speaker"])
+def test_phases_without_ranks_refuse_data_parallel(tmp_path: Path, phase: str,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """`--phase dbt --nproc 2` used to run two whole DBT runs into one folder."""
+    assert main(["train", "--phase", phase, "--world", str(tmp_path), "--out", str(tmp_path / "r"),
+                 "--nproc", "2"]) == 2
+    assert "only the nav phase trains data-parallel" in capsys.readouterr().err

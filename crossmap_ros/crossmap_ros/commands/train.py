@@ -160,6 +160,11 @@ def _epochs_to_updates(args: argparse.Namespace, batch_size: int) -> int:
 
 def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out)  # before any work, in every phase
+    if (args.nproc > 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1) and args.phase != "nav":
+        # Their loops have no ranks: under torchrun each process would run the whole phase into
+        # the same folder (two interleaved runs, results printed twice).
+        raise ValueError(f"--nproc {args.nproc}: only the nav phase trains data-parallel; --phase {args.phase} "
+                         "runs in one process")
     if args.nproc > 1 and "WORLD_SIZE" not in os.environ:
         return _relaunch(args.nproc)
     if args.phase == "dbt":
