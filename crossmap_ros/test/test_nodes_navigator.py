@@ -95,6 +95,29 @@ def test_stop_ends_with_success(nodes, tiny_world, checkpoints, at_start) -> Non
     assert result.success and result.reason == Result.REASON_STOPPED and list(result.path) == ["a"]
 
 
+def test_words_it_cannot_place_are_named_in_feedback_and_result(nodes, tiny_world, checkpoints, at_start,
+                                                                 tmp_path) -> None:
+    """Issue 27: misheard words are read as the lexicon's (downn -> down, coridor -> corridor); what
+    it cannot place is named so a user can rephrase."""
+    import shutil
+
+    from crossmap_ros.model.lexicon import write_lexicon
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    lexical = tmp_path / "lexical"
+    shutil.copytree(checkpoints["stop"], lexical)  # stops at once: the shared map server takes no waypoint of it
+    write_lexicon(lexical, ["walk down the corridor to the kitchen"], "test")
+    topics = {"panorama_topic": "/panorama", "edges_service": "/topo_map_server/get_adjacent_edges"}
+    nodes.start("navigator", {"checkpoint": str(lexical), **topics}, namespace="/lexical")
+    feedback: list = []
+    with CrossMapClient("lexical_client", navigator="/lexical/navigator") as lexical_client:
+        result = lexical_client.follow("Walk downn the coridor to the kitchenette", on_feedback=feedback.append,
+                                       timeout_s=60)
+    assert result.success and list(result.unknown_words) == ["kitchenette"]
+    assert "did not understand 'kitchenette'" in result.message
+    assert feedback and all(list(f.unknown_words) == ["kitchenette"] for f in feedback)
+
+
 def test_topic_instruction_drives_and_publishes_the_path(at_start, client) -> None:
     before = len(client.paths)
     client.publish_instruction("  go to the room on the right  ")

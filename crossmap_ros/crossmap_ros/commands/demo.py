@@ -311,6 +311,8 @@ def _run_episode(client: Any, world: Any, episode: Any, number: int) -> dict[str
     success = error < SUCCESS_DISTANCE
     print(f"  outcome: {'SUCCESS' if success else 'failure'} | NE {error:.2f} m | "
           f"{len(path) - 1} moves, {result.path_length:.1f} m | ended: {result.message}")
+    if result.unknown_words:
+        print(f"  not understood (rephrase): {', '.join(result.unknown_words)}")
     description = client.describe_path([])
     said = description.instruction if description.success else f"(speaker failed: {description.message})"
     print(f"  human  : {instruction}\n  speaker: {said}")

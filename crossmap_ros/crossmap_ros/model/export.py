@@ -11,6 +11,7 @@ Both are reloaded and compared with the originals before the call returns.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ from torch import nn
 from .checkpoint import CheckpointError, load_model, load_trainer_state, save_checkpoint, weights_digest
 from .cmt import CrossMapTransformer
 from .compact import compact_state
+from .lexicon import LEXICON_FILE
 from .onnx_step import export_step_file
 from .speaker import CrossMapSpeaker
 
@@ -70,6 +72,8 @@ def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float
     if reads_cmt and expected and expected != weights_digest(cmt_dir):
         raise CheckpointError(f"{speaker_dir}: the speaker learned the o_a of another CMT, not of {cmt_dir}")
     cmt_out = write_compact(Path(out) / "cmt", cmt, load_trainer_state(cmt_dir), dtype)
+    if (Path(cmt_dir) / LEXICON_FILE).is_file():  # the words the robot reads misheard ones as
+        shutil.copyfile(Path(cmt_dir) / LEXICON_FILE, cmt_out / LEXICON_FILE)
     speaker_state.update({"cmt": "../cmt", "cmt_sha256": weights_digest(cmt_out),
                           "exported_from": {"cmt": str(Path(cmt_dir).resolve()),
                                             "speaker": str(Path(speaker_dir).resolve())}})

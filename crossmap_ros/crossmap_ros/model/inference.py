@@ -23,6 +23,7 @@ from ..world.geometry import NUM_VIEWS, candidate_angle_features, view_angle_fea
 from .contract import InferenceContract
 from .interface import NavigationModel
 from .language import InstructionTokenizer, blank_instructions
+from .lexicon import Lexicon, Reading
 from .policy_loader import load_policy
 from .precision import PrecisionChoice, dtype_of, resolve_precision
 
@@ -44,6 +45,8 @@ class ResetInfo:
     truncated: bool  # the instruction had more than `max_subwords` subwords and was cut
     num_tokens: int  # including CLS and SEP
     max_subwords: int  # what this model reads: its contract's max_tokens less CLS and SEP
+    read_as: str = ""  # the instruction as the model read it (misheard words mapped by the lexicon)
+    unknown_words: tuple[str, ...] = ()  # words neither the lexicon nor its rule could place
 
 
 @dataclass(frozen=True)
@@ -67,6 +70,7 @@ class NavigationPolicy:
     def __init__(
         self, model: NavigationModel, device: str | torch.device = "cpu", precision: str = "auto",
         contract: InferenceContract | None = None, runtime: str = "auto", checkpoint: str | Path | None = None,
+        lexicon: Lexicon | None = None,
     ) -> None:
         """`precision` bf16 (or fp16 on CUDA) converts the weights themselves: at batch 1 an
         autocast region would re-cast every weight at every step. The model is moved here, once.
@@ -84,6 +88,8 @@ class NavigationPolicy:
         self.config = model.config
         self.contract = contract or InferenceContract.of(self.config, {})
         self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
+        self.lexicon = lexicon
+        """Maps misheard words onto the training words before the model reads them (model/lexicon.py)."""
         self._checkpoint = None if checkpoint is None else Path(checkpoint)
         self._text = None
         self._cache = None
@@ -171,7 +177,7 @@ class NavigationPolicy:
     ) -> NavigationPolicy:
         """Load on the CPU (load_policy); __init__ moves it to `device` in `precision` in one step."""
         loaded = load_policy(path)
-        return cls(loaded.model, device, precision, loaded.contract, runtime, checkpoint=path)
+        return cls(loaded.model, device, precision, loaded.contract, runtime, checkpoint=path, lexicon=loaded.lexicon)
 
     @property
     def steps_taken(self) -> int:
@@ -180,7 +186,8 @@ class NavigationPolicy:
     @torch.no_grad()
     def reset(self, instruction: str) -> ResetInfo:
         """Start a new episode; ValueError for an empty instruction."""
-        enc = self.tokenizer.encode(instruction)
+        reading = self.lexicon.read(instruction) if self.lexicon is not None else Reading(instruction, ())
+        enc = self.tokenizer.encode(reading.text)
         if self.contract.blank_language:
             enc = blank_instructions(enc, self.tokenizer)
         self._text = self.model.encode_text(
@@ -189,7 +196,8 @@ class NavigationPolicy:
         self._cache = None
         self._action = torch.zeros(1, self.config.view_dim + 5, device=self.device, dtype=self.dtype)
         self._finished = False
-        return ResetInfo(enc.truncated[0], enc.num_tokens[0], self.contract.max_tokens - 2)
+        return ResetInfo(enc.truncated[0], enc.num_tokens[0], self.contract.max_tokens - 2, reading.text,
+                         reading.unknown)
 
     def _check(self, panorama: np.ndarray, robot_heading: float, edges: Sequence[CandidateEdge]):
         f = self.config.view_dim

@@ -17,6 +17,7 @@ from .checkpoint import CheckpointError, load_model, load_trainer_state, read_co
 from .contract import InferenceContract
 from .interface import NavigationModel
 from .language import TOKENIZER_NAME
+from .lexicon import Lexicon, load_lexicon
 from .registry import MODEL_KINDS
 
 
@@ -27,6 +28,8 @@ class LoadedPolicy:
     contract: InferenceContract
     train_info: dict[str, Any]
     """trainer_state.json as training wrote it (update, metrics, ...); {} when there is none."""
+    lexicon: Lexicon | None = None
+    """The training instructions' words (lexicon.json, model/lexicon.py); None for checkpoints without one."""
 
 
 def load_policy(directory: str | Path, device: str | torch.device = "cpu") -> LoadedPolicy:
@@ -45,4 +48,8 @@ def load_policy(directory: str | Path, device: str | torch.device = "cpu") -> Lo
         contract = InferenceContract.of(config, train_info)
     except ValueError as err:
         raise CheckpointError(f"{directory / 'trainer_state.json'}: {err}") from None
-    return LoadedPolicy(load_model(directory, device), contract, train_info)
+    try:
+        lexicon = load_lexicon(directory)
+    except ValueError as err:
+        raise CheckpointError(str(err)) from None
+    return LoadedPolicy(load_model(directory, device), contract, train_info, lexicon)

@@ -83,6 +83,15 @@ _ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge i
 _RESULT_KEPT_S = 60
 
 
+MAX_UNKNOWN_SHOWN = 20
+"""Unknown words a result, feedback or log names at most, each cut to MAX_UNKNOWN_CHARS."""
+MAX_UNKNOWN_CHARS = 40
+
+
+def _shown(words: tuple[str, ...]) -> list[str]:
+    return [word[:MAX_UNKNOWN_CHARS] for word in words[:MAX_UNKNOWN_SHOWN]]
+
+
 class _RunEnded(Exception):
     """Ends a run early with a result reason and message."""
 
@@ -108,6 +117,7 @@ class _Run:
     path: list[str] = field(default_factory=list)
     length: float = 0.0  # metres driven
     start_heading: float = 0.0  # robot heading at the first node [rad]
+    unknown_words: tuple[str, ...] = ()  # what the model's lexicon could not place (model/lexicon.py)
 
     @property
     def cancel_requested(self) -> bool:
@@ -431,9 +441,15 @@ class Navigator(Node):
         if self._policy is None:
             raise _RunEnded(Result.REASON_ERROR, self._policy_error)
         info = self._policy.reset(run.instruction)
+        run.unknown_words = info.unknown_words
         notes = ""
+        if info.unknown_words:
+            words = ", ".join(repr(w) for w in _shown(info.unknown_words))
+            notes += f" (did not understand {words}: rephrase them)"
+            self.get_logger().warning(f"[{run.goal_id}] words not understood: {for_log(words)}; read as "
+                                      f"{for_log(info.read_as)}")
         if info.truncated:
-            notes = f" (instruction truncated to its first {info.max_subwords} subwords)"
+            notes += f" (instruction truncated to its first {info.max_subwords} subwords)"
             self.get_logger().warning(f"[{run.goal_id}] instruction longer than {info.max_subwords} subwords: "
                                       "truncated")
         # The map server says where the robot is; the panorama must be of that node (a reset or
@@ -553,7 +569,8 @@ class Navigator(Node):
         if run.goal_handle is not None:
             run.goal_handle.publish_feedback(FollowInstruction.Feedback(
                 step=step, current_node_id=current, next_node_id=nxt,
-                probability=float(probability), stop_probability=float(stop)))
+                probability=float(probability), stop_probability=float(stop),
+                unknown_words=_shown(run.unknown_words)))
 
     def _finish(self, run: _Run, reason: int, message: str) -> None:
         """Record the result, publish the path latched, log, and release a waiting goal (once).
@@ -566,7 +583,8 @@ class Navigator(Node):
                 return
             run.finished = True
         result = Result(success=reason == Result.REASON_STOPPED, reason=reason, message=message,
-                        path=list(run.path), path_length=run.length)
+                        path=list(run.path), path_length=run.length,
+                        unknown_words=_shown(run.unknown_words))
         run.result = result
         try:
             self._announce(run, reason, message, result)

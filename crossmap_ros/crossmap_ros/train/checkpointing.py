@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ from crossmap_ros.model.checkpoint import (
     read_json,
     save_checkpoint,
 )
+from crossmap_ros.model.lexicon import write_lexicon
 from crossmap_ros.outputs import atomic_dir
 
 STATE_FILE = "trainer_state.json"
@@ -75,7 +77,11 @@ def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimiz
     return state["counters"]
 
 
-def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any]) -> None:
-    """The deployable checkpoint, with how it was trained (ablation, max_steps, metrics)."""
+def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any],
+                training_texts: Iterable[str] | None = None, texts_source: str = "") -> None:
+    """The deployable checkpoint, with how it was trained (ablation, max_steps, metrics) and, given
+    the training instructions, their lexicon (model/lexicon.py: what the robot reads misheard words as)."""
     with atomic_dir(directory) as tmp:
         save_checkpoint(tmp, model, trainer_state=train_info)
+        if training_texts is not None:
+            write_lexicon(tmp, training_texts, texts_source)

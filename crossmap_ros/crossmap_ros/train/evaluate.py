@@ -98,11 +98,11 @@ def run_agent_eval(world_dir: Path, split: str, out: Path, checkpoint: Path | No
     from crossmap_ros.model.policy_loader import load_policy
     from crossmap_ros.train.training_world import TrainingWorld
 
-    model, contract = None, InferenceContract()  # a reference agent reads no instruction
+    model, contract, lexicon = None, InferenceContract(), None  # a reference agent reads no instruction
     if checkpoint is not None:
         policy = load_policy(checkpoint, device)
-        model, contract = policy.model, policy.contract
-    setup = TrainingWorld.load(world_dir, (split,), contract.ablation, contract.max_tokens)
+        model, contract, lexicon = policy.model, policy.contract, policy.lexicon
+    setup = TrainingWorld.load(world_dir, (split,), contract.ablation, contract.max_tokens, lexicon=lexicon)
     world, data = setup.world, setup.data[split]
     env = NavEnv(setup.tables, max_steps or contract.max_steps, blind=contract.blind)
     choice = resolve_precision(precision, device)

@@ -19,6 +19,7 @@ from crossmap_ros.eval.nav_metrics import evaluate_trajectories
 from crossmap_ros.eval.trajectories import parse_submission
 from crossmap_ros.model.inference import CandidateEdge, NavigationPolicy
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.lexicon import read_episodes
 from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.train.data import InstructionDataset, InstructionItem
@@ -36,13 +37,13 @@ class NavigatorScorer:
         self.world, self.device, self.batch_size = world, torch.device(device), batch_size
         self.precision = resolve_precision(precision, self.device)
         policy = load_policy(checkpoint, self.device)
-        self.model, self.contract = policy.model, policy.contract
+        self.model, self.contract, self.lexicon = policy.model, policy.contract, policy.lexicon
         self.env = NavEnv(WorldTables.build(world), self.contract.max_steps, blind=self.contract.blind)
         self.tokenizer = InstructionTokenizer(self.contract.max_tokens)
 
     def trajectories(self, episodes: Sequence[Episode], rows: np.ndarray | None = None) -> list[dict]:
         """R2R-format greedy trajectories of every instruction (or of instruction `rows`)."""
-        data = InstructionDataset.build(episodes, self.tokenizer, self.contract.ablation)
+        data = InstructionDataset.build(read_episodes(self.lexicon, episodes), self.tokenizer, self.contract.ablation)
         with autocast(self.precision.used, self.device):
             return policy_trajectories(self.model, self.env, data, self.device, self.batch_size, rows)
 

@@ -247,7 +247,9 @@ class Trainer:
                 save_policy(self.out / "best", self.model,
                             {"update": self.update, "split": self.select_split,
                              "metrics": results[self.select_split]["metrics"],
-                             "ablation": self.options.ablation, "max_steps": self.config.max_steps})
+                             "ablation": self.options.ablation, "max_steps": self.config.max_steps},
+                            (text for ep in self.world.split("train") for text in ep.instructions),
+                            f"R2R_train.json of {Path(self.options.world).resolve()}")
             plot_curves(self.out / "train.csv", self.out / "eval.csv", self.out / "curves.png")
         dist_utils.barrier(self.info)
 

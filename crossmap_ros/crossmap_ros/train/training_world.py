@@ -12,6 +12,7 @@ from pathlib import Path
 
 from crossmap_ros.model.config import MAX_TOKENS
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.lexicon import Lexicon, read_episodes
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
 from crossmap_ros.world.world import World
@@ -29,11 +30,14 @@ class TrainingWorld:
 
     @classmethod
     def load(cls, world_dir: Path, splits: Sequence[str], ablation: str = "none",
-             max_tokens: int = MAX_TOKENS, optional_splits: Sequence[str] = ()) -> TrainingWorld:
+             max_tokens: int = MAX_TOKENS, optional_splits: Sequence[str] = (),
+             lexicon: Lexicon | None = None) -> TrainingWorld:
         """Load `world_dir` and tokenise `splits` (KeyError naming the world's splits when one is
-        missing) and those of `optional_splits` the world has, under `ablation`, `max_tokens` wide."""
+        missing) and those of `optional_splits` the world has, under `ablation`, `max_tokens` wide;
+        with a checkpoint's `lexicon`, the instructions read as the robot reads them."""
         world = World.load(world_dir)
         tokenizer = InstructionTokenizer(max_tokens)
         names = [*splits, *(s for s in optional_splits if s in world.splits)]
-        data = {s: InstructionDataset.build(world.split(s), tokenizer, ablation) for s in names}
+        data = {s: InstructionDataset.build(read_episodes(lexicon, world.split(s)), tokenizer, ablation)
+                for s in names}
         return cls(Path(world_dir), world, WorldTables.build(world), tokenizer, data)

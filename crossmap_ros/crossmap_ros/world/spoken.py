@@ -140,12 +140,17 @@ def spoken(text: str, vocabulary: Vocabulary, rng: np.random.Generator,
     return asr(polite(synonyms(text, vocabulary, rng, only=only), vocabulary, rng))
 
 
-REWRITES = ("asr", "polite", "synonyms", "spoken")
+REWRITES = ("asr", "polite", "synonyms", "spoken", "misheard")
+"""misheard: world/misheard.py's seeded recogniser errors (split, joined, slipped, sound-alike words)."""
 
 
 def rewrite(kind: str, text: str, vocabulary: Vocabulary, rng: np.random.Generator,
             only: Container[str] | None = None) -> str:
     """One named rewrite of `text` (see REWRITES); `only` limits the synonym swaps (`synonyms`)."""
+    if kind == "misheard":
+        from crossmap_ros.world.misheard import misheard  # it builds on asr(), defined here
+
+        return misheard(text, rng)
     if kind == "asr":
         return asr(text)
     if kind == "polite":

@@ -441,7 +441,9 @@ class DBTRun:
         c, s = self.config, self.state
         policy = self.folder.out / "cmt"
         save_policy(policy, self.cmt, {"update": s.update, "ablation": "none", "max_steps": c.max_steps,
-                                       "variant": c.variant})
+                                       "variant": c.variant},
+                    (item.instruction for item in self.data["train"].items),
+                    f"the human train instructions of {self.world_dir.resolve()} (fraction {c.human_fraction})")
         if self.speaker is not None:
             save_checkpoint(policy / "speaker", self.speaker, trainer_state={
                 "features": "cmt_o_a" if c.variant == "dbt" else "raw_actions", "variant": c.variant,
