@@ -7,9 +7,12 @@ QoS choices (one place, so publishers and subscribers cannot disagree):
   best-effort (sensor-data) drop would stall a run until its timeout; transient local lets a
   navigator started after the map server receive the panorama of the robot's current node.
 - latched state (map markers, pose, last path): reliable, keep-last 1, transient local.
-- services and actions: reliable, keep-last 100. rclpy's default (10) let a server keep only the
-  10 newest of a burst of requests and drop the rest unanswered; 100 holds a burst of 50 describe
-  calls or 20 goals with room to spare. Clients need the same depth for their side of the queue.
+- services and actions: reliable, keep-last 1000. A keep-last queue that fills drops its oldest
+  request without a word: rclpy's default (10) answered 10 of a burst, 100 answered 100 of 200
+  describe calls and about 110 of 150 goals. The servers bound their own work and answer the
+  excess (speaker: "overloaded ..."; navigator: goal REJECTED), so what reaches them is answered;
+  1000 lets a burst that large reach them. Clients need the same depth: a client's own keep-last
+  queues (its requests not yet acknowledged, its answers not yet taken) drop on its side.
 """
 
 from __future__ import annotations
@@ -53,7 +56,7 @@ DIAGNOSTICS_QOS = QoSProfile(
 )
 
 SERVICE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100,
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
 # The goal, result and cancel services of an action, for its server and its clients.

@@ -20,6 +20,11 @@ the running one at its next step boundary (a waypoint already sent is driven to 
 with reason PREEMPTED; a queued instruction that never started is replaced the same way. Invalid
 instructions (empty once whitespace, control and zero-width characters are gone, or with no
 word the policy's tokenizer can read) are rejected and pre-empt nothing. Cancel also takes effect at the next step boundary.
+
+Overload is answered: at most MAX_LIVE_GOALS goals are accepted and not yet ended at any time; a
+goal past them is REJECTED with a logged reason. A goal's execute callback awaits its result
+instead of holding an executor thread, so a burst of goals cannot starve the executor (and leave
+requests in the DDS queues until they are dropped unanswered).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.task import Future
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker
 
@@ -77,6 +83,7 @@ _PANORAMA_NODES = 64  # panoramas kept at most, one per node
 _UNKNOWN_NODES = 8  # of those, of nodes the map server has not reported (see _Panoramas)
 _REFRESH_S = 1.0  # how often an idle navigator asks the map server where the robot is
 _ANNOUNCE_S = 1.0  # the longest a run waits for the map server to acknowledge its goal id
+MAX_LIVE_GOALS = 16  # goals accepted and not yet ended; more are REJECTED "overloaded"
 # How long the action server keeps an ended goal's result for a late get_result. rclpy's default,
 # 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
 # soak); clients ask for the result as soon as the goal is accepted, so a minute is plenty.
@@ -102,7 +109,7 @@ class _Run:
     goal_handle: ServerGoalHandle | None = None
     sent_ns: int = 0  # when it was sent (topic: the message's source stamp; goal: accepted), for "newest wins"
     preempted: bool = False
-    done: threading.Event = field(default_factory=threading.Event)
+    waiter: Future | None = None  # a goal's execute callback awaits it; set by _finish
     finished: bool = False  # claimed by the first _finish (worker, pre-emption or shutdown)
     result: Any = None
     path: list[str] = field(default_factory=list)
@@ -246,6 +253,7 @@ class Navigator(Node):
         self._closing = False
         self._newest_ns = 0  # send time of the newest instruction taken (_submit)
         self._goal_stamps: dict[bytes, int] = {}  # accepted goals not yet executing: when accepted
+        self._live_goals = 0  # accepted (or being accepted) and not yet ended, at most MAX_LIVE_GOALS
         self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
         self._refresh_s = -math.inf
         # No goal is active at start: the latched value replaces whatever a navigator killed
@@ -334,7 +342,14 @@ class Navigator(Node):
         if refusal:
             self.get_logger().error(f"goal rejected: {refusal}")
             return GoalResponse.REJECT
-        return GoalResponse.ACCEPT
+        with self._lock:
+            live = self._live_goals
+            if live < MAX_LIVE_GOALS:
+                self._live_goals += 1  # released when its execute callback returns
+                return GoalResponse.ACCEPT
+        self.get_logger().error(f"goal rejected: overloaded: {live} goals accepted and not yet ended "
+                                f"(at most {MAX_LIVE_GOALS}); send it again later")
+        return GoalResponse.REJECT
 
     def _refusal(self, instruction: str, raw: str) -> str:
         """Why an instruction is refused before it pre-empts anything ("" to accept it).
@@ -352,15 +367,21 @@ class Navigator(Node):
             return f"{str(error).partition(':')[0]}: {for_log(raw)}"  # the reason, then the text cut
         return ""
 
-    def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
-        """Queue the goal as a run and block this executor thread until the worker has ended it."""
+    async def _execute_goal(self, goal_handle: ServerGoalHandle) -> Any:
+        """Queue the goal as a run and await its end (no executor thread is held meanwhile)."""
         request = goal_handle.request
         key = bytes(goal_handle.goal_id.uuid)
+        waiter = Future(executor=self.executor)
+        waiter.add_done_callback(lambda _f: None)  # a done callback wakes the executor to resume us
         run = _Run(str(uuid.UUID(bytes=key)), read_instruction(request.instruction),
                    int(request.max_steps) or self._max_steps, goal_handle,
-                   sent_ns=self._goal_stamps.pop(key, None) or time.time_ns())
-        self._submit(run)
-        run.done.wait()  # set by _finish, which close() guarantees for every run
+                   sent_ns=self._goal_stamps.pop(key, None) or time.time_ns(), waiter=waiter)
+        try:
+            self._submit(run)
+            await waiter  # set by _finish, which close() guarantees for every run
+        finally:
+            with self._lock:
+                self._live_goals -= 1
         result = run.result
         if result.reason == Result.REASON_STOPPED:
             goal_handle.succeed()
@@ -557,8 +578,8 @@ class Navigator(Node):
     def _finish(self, run: _Run, reason: int, message: str) -> None:
         """Record the result, publish the path latched, log, and release a waiting goal (once).
 
-        The goal is released whatever happens to the publishing: a goal thread left waiting
-        would keep the process from exiting.
+        The goal is released whatever happens to the publishing: a goal left waiting would
+        never get its result.
         """
         with self._lock:
             if run.finished:
@@ -570,7 +591,8 @@ class Navigator(Node):
         try:
             self._announce(run, reason, message, result)
         finally:
-            run.done.set()
+            if run.waiter is not None:
+                run.waiter.set_result(None)
 
     def _announce(self, run: _Run, reason: int, message: str, result: Any) -> None:
         """Path (latched), log line and diagnostics of a run that just ended."""

@@ -3,6 +3,11 @@
 An empty request describes the navigator's last path, which the speaker keeps from the latched
 `navigator/path` topic (so it also knows the robot's heading at the start of that path). The scan
 is the one that holds every node of the path (`World.scan_of`); the world is loaded once at start.
+
+Overload is answered: calls are described one at a time on a worker thread, at most
+MAX_WAITING_CALLS wait behind the one being described, and a call past them is answered at once
+"overloaded ..." (the service callback only queues, so the executor keeps taking requests out of
+the DDS queue instead of letting it overflow and drop them unanswered).
 """
 
 from __future__ import annotations
@@ -10,12 +15,16 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from crossmap_interfaces.msg import NavigatedPath
 from crossmap_interfaces.srv import DescribePath
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 
 from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import (
@@ -33,6 +42,16 @@ from crossmap_ros.world.world import World
 
 
 _DRAIN_S = 0.2  # on shutdown, answer queued calls until none came for this long
+MAX_WAITING_CALLS = 16  # calls waiting behind the one being described; more are answered "overloaded"
+
+
+@dataclass
+class _Call:
+    """A describe call waiting for the worker; `answer` resumes the service callback."""
+
+    request: DescribePath.Request
+    response: DescribePath.Response
+    answer: Future
 
 
 class Speaker(Node):
@@ -67,10 +86,14 @@ class Speaker(Node):
             raise StartupError(f"speaker: cannot load world {world_dir}: {error}") from None
         self._describer, self._error = self._load(speaker_dir, device, threads)
         self._last: NavigatedPath | None = None
-        self._state = threading.Condition()  # guards the three below (close() and the service)
+        self._state = threading.Condition()  # guards the four below (close(), the service, the worker)
         self._closing, self._busy, self._answered_s = False, False, -math.inf
+        self._waiting: deque[_Call] = deque()
         self.create_subscription(NavigatedPath, path_topic, self._on_path, LATCHED_QOS)
-        self.create_service(DescribePath, service, self._on_describe, qos_profile=SERVICE_QOS)
+        self.create_service(DescribePath, service, self._on_describe, qos_profile=SERVICE_QOS,
+                            callback_group=ReentrantCallbackGroup())
+        self._worker = threading.Thread(target=self._work, name="speaker-describe", daemon=True)
+        self._worker.start()
 
     def _load(self, speaker_dir: str, device: str, threads: int) -> tuple[Any, str]:
         """The describer, or None and why: the node keeps serving and answers with the reason."""
@@ -100,18 +123,43 @@ class Speaker(Node):
             return
         self._last = msg
 
-    def _on_describe(self, request: DescribePath.Request, response: DescribePath.Response) -> DescribePath.Response:
+    async def _on_describe(self, request: DescribePath.Request,
+                           response: DescribePath.Response) -> DescribePath.Response:
+        """Queue the call for the worker, or answer at once when shutting down or overloaded."""
         with self._state:
             self._answered_s = time.monotonic()
             if self._closing:  # every call still queued gets this answer, quickly, before the exit
                 return self._fail(response, [], "speaker shutting down")
-            self._busy = True
-        try:
-            return self._describe(request, response)
-        finally:
+            if len(self._waiting) >= MAX_WAITING_CALLS:
+                return self._fail(response, [], f"overloaded: {len(self._waiting)} describe calls already "
+                                                f"waiting (at most {MAX_WAITING_CALLS}); try again later")
+            call = _Call(request, response, Future(executor=self.executor))
+            call.answer.add_done_callback(lambda _f: None)  # a done callback wakes the executor to resume us
+            self._waiting.append(call)
+            self._state.notify_all()
+        return await call.answer
+
+    def _work(self) -> None:
+        """Describe the waiting calls in arrival order; after close(), answer them "shutting down"."""
+        while True:
             with self._state:
-                self._busy, self._answered_s = False, time.monotonic()
-                self._state.notify_all()
+                self._state.wait_for(lambda: self._waiting or self._closing)
+                if not self._waiting:
+                    return
+                call, self._busy = self._waiting.popleft(), True
+                closing = self._closing
+            try:
+                if closing:
+                    answer = self._fail(call.response, [], "speaker shutting down")
+                else:
+                    answer = self._describe(call.request, call.response)
+            except Exception as error:  # a describer bug must answer the call, not end the worker
+                answer = self._fail(call.response, [], f"unexpected error: {error!r}")
+            finally:
+                with self._state:
+                    self._busy, self._answered_s = False, time.monotonic()
+                    self._state.notify_all()
+            call.answer.set_result(answer)
 
     def close(self) -> None:
         """Answer what is queued before the process exits (common.spin_nodes spins meanwhile).
@@ -121,7 +169,8 @@ class Speaker(Node):
         """
         with self._state:
             self._closing = True
-            self._state.wait_for(lambda: not self._busy)
+            self._state.notify_all()
+            self._state.wait_for(lambda: not self._busy and not self._waiting)
             while (idle := time.monotonic() - self._answered_s) < _DRAIN_S:
                 self._state.wait(_DRAIN_S - idle)
 
