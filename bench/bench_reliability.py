@@ -7,9 +7,15 @@
                 (default 500) are not in the slope: they fill what is bounded by design, the
                 action server's results of the last 60 s of goals and the navigator's panoramas
                 of 64 nodes.
-  bursts      : 50 concurrent /describe_path calls and 20 concurrent goals from one client; every
-                call must be answered and every goal accepted, refused or ended by the pre-emption
-                rule (the newest runs, the others end PREEMPTED).
+  bursts      : `--describe-calls` (200) concurrent /describe_path calls and `--goals` (150)
+                concurrent goals from one client with the stack's QoS; every call must be answered
+                (described, or "overloaded ..." past the speaker's queue) and every goal rejected
+                (past the navigator's bound) or accepted and ended (the newest runs, the others end
+                PREEMPTED). Then `--default-qos` (20) goals and calls from clients with rclpy's
+                default QoS (depth 10), which may lose on their own side what exceeds their depth.
+  hostile     : the invisible instructions of issue 30 (nonspacing marks, invisible letters) as
+                goals and topic messages while a goal runs: all refused, the run not pre-empted;
+                `--spoofed` (80) panoramas of made-up nodes while idle, then a goal must not end ERROR.
   SIGTERM     : `--trials` times: a fresh navigator, a goal whose run lasts seconds, SIGTERM after a
                 random delay; the exit code and time (target 0, under 2 s) and whether the goal's
                 result reached the client.
@@ -34,6 +40,15 @@ import time
 from pathlib import Path
 
 from bench_nodes import _machine, _prepare
+from reliability_probes import (
+    INVISIBLE,
+    default_qos_bursts,
+    describe_burst,
+    goal_burst,
+    invisible_instructions,
+    spoofed_panorama_flood,
+    wait_all,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 PROFILE = REPO / "crossmap_ros" / "config" / "fastdds_localhost.xml"
@@ -54,13 +69,6 @@ def _slope(xs: list[float], ys: list[float]) -> float:
     mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
     var = sum((x - mx) ** 2 for x in xs)
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / var if var else 0.0
-
-
-def _wait_all(futures: list, timeout_s: float) -> int:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not all(f.done() for f in futures):
-        time.sleep(0.05)
-    return sum(f.done() for f in futures)
 
 
 def _soak(client, navigator, episodes: list, count: int, max_steps: int, warmup: int) -> dict:
@@ -91,25 +99,6 @@ def _soak(client, navigator, episodes: list, count: int, max_steps: int, warmup:
             "slope": slope, "seconds": elapsed}
 
 
-def _bursts(client, describe_path: list[str]) -> dict:
-    from crossmap_interfaces.action import FollowInstruction
-    from crossmap_interfaces.srv import DescribePath
-
-    calls = [client._describe.call_async(DescribePath.Request(path=describe_path)) for _ in range(50)]
-    described = _wait_all(calls, 120)
-    sent = [client._follow.send_goal_async(FollowInstruction.Goal(instruction=f"walk ahead {i}", max_steps=2))
-            for i in range(20)]
-    responded = _wait_all(sent, 60)
-    handles = [f.result() for f in sent if f.done()]
-    accepted = [h for h in handles if h.accepted]
-    results = [h.get_result_async() for h in accepted]
-    _wait_all(results, 120)
-    reasons = [f.result().result.reason for f in results if f.done()]
-    return {"described": described, "described_ok": sum(f.result().success for f in calls if f.done()),
-            "responded": responded, "accepted": len(accepted), "results": len(reasons),
-            "preempted": reasons.count(FollowInstruction.Result.REASON_PREEMPTED)}
-
-
 def _sigterm_trials(client, common: dict, trials: int, scratch: Path, rng: random.Random) -> dict:
     from crossmap_ros.nodes.launching import NodeProcess
 
@@ -128,7 +117,7 @@ def _sigterm_trials(client, common: dict, trials: int, scratch: Path, rng: rando
             codes.append(None)
         exits.append(time.monotonic() - start)
         navigator.stop()
-        if result is not None and _wait_all([result], 3.0):
+        if result is not None and wait_all([result], 3.0):
             answered += 1
     return {"trials": trials, "clean": sum(c == 0 for c in codes), "max_exit": max(exits, default=0.0),
             "under_2s": sum(e < 2.0 for e in exits), "answered": answered}
@@ -152,6 +141,20 @@ def _speaker_for(checkpoint: Path, scratch: Path) -> tuple[Path, str]:
     return copy, "untrained tiny speaker"
 
 
+def _burst_rows(who: str, described: dict, goals: dict) -> list[tuple[str, str, str]]:
+    """Table rows of one describe burst and one goal burst."""
+    calls, n = described["calls"], goals["goals"]
+    return [
+        (f"{who}{calls} describe calls: answered (ok / overloaded / other)",
+         f"{described['answered']} ({described['ok']} / {described['overloaded']} / {described['other']})",
+         f"{calls} (other 0)"),
+        (f"{who}{n} goals: responded / accepted / rejected", f"{goals['responded']} / {goals['accepted']} / "
+                                                             f"{goals['rejected']}", f"{n} responded"),
+        (f"{who}{n} goals: results of accepted (pre-empted)", f"{goals['results']} ({goals['preempted']})",
+         "one per accepted"),
+    ]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--world", type=Path, default=None)
@@ -161,6 +164,10 @@ def main() -> int:
     parser.add_argument("--warmup", type=int, default=500, help="soak episodes left out of the RSS slope")
     parser.add_argument("--max-steps", type=int, default=5, help="navigator step limit per soak episode")
     parser.add_argument("--seed", type=int, default=16)
+    parser.add_argument("--describe-calls", type=int, default=200, help="concurrent describe calls of the burst")
+    parser.add_argument("--goals", type=int, default=150, help="concurrent goals of the burst")
+    parser.add_argument("--default-qos", type=int, default=20, help="goals and calls from default-QoS clients")
+    parser.add_argument("--spoofed", type=int, default=80, help="panoramas of made-up nodes in the flood")
     args = parser.parse_args()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(PROFILE)
@@ -194,7 +201,14 @@ def main() -> int:
             with CrossMapClient("bench_reliability") as client:
                 client.wait_until_ready(timeout_s=300)
                 soak = _soak(client, processes[1], episodes, args.episodes, args.max_steps, args.warmup)
-                bursts = _bursts(client, list(first.path[:3]))
+                path = list(first.path[:3])
+                described = describe_burst(client._describe, path, args.describe_calls)
+                goals = goal_burst(client._follow, args.goals)
+                default = default_qos_bursts(client, args.default_qos, args.default_qos, path)
+                if not client.reset_robot(first.path[0], first.scan).success:
+                    raise RuntimeError(f"map server refused a reset to {first.scan}/{first.path[0]}")
+                invisible = invisible_instructions(client, max_steps=12)
+                spoofed = spoofed_panorama_flood(client, args.spoofed, world.feature_dim, args.max_steps)
                 processes[1].stop()
                 trials = _sigterm_trials(client, common, args.trials, scratch, random.Random(args.seed))
         finally:
@@ -207,9 +221,12 @@ def main() -> int:
         ("soak time", f"{soak['seconds']:.0f} s ({soak['episodes'] / soak['seconds']:.1f} episodes/s)", "-"),
         ("navigator RSS [MiB] at episode", samples or "-", "-"),
         ("navigator RSS slope", f"{soak['slope']:+.3f} MiB / 100 episodes", "<= 0.1"),
-        ("50 concurrent describe calls answered", f"{bursts['described']} ({bursts['described_ok']} ok)", "50"),
-        ("20 concurrent goals: responded / accepted", f"{bursts['responded']} / {bursts['accepted']}", "20 / 20"),
-        ("20 concurrent goals: results (pre-empted)", f"{bursts['results']} ({bursts['preempted']})", "20 (19)"),
+        *_burst_rows("", described, goals),
+        *_burst_rows("default-QoS ", default["describe"], default["goals"]),
+        (f"{len(INVISIBLE)} invisible instructions: goals rejected", str(invisible["rejected"]), str(len(INVISIBLE))),
+        ("  the running goal pre-empted by them", str(invisible["running_preempted"]), "False"),
+        (f"{spoofed['panoramas']} spoofed panoramas, then a goal", f"{'ok' if spoofed['ok'] else 'FAILED'}: "
+                                                                   f"{spoofed['reason']}", "not ERROR"),
         ("SIGTERM trials: exit 0", f"{trials['clean']} / {trials['trials']}", "all"),
         ("SIGTERM trials: exit under 2 s (max)", f"{trials['under_2s']} / {trials['trials']} "
                                                  f"({trials['max_exit']:.2f} s)", "all"),
