@@ -54,14 +54,15 @@ def _wait_all(futures: list, timeout_s: float) -> int:
     return sum(f.done() for f in futures)
 
 
-def test_fifty_concurrent_describe_calls_are_all_answered(stack) -> None:
+def test_fifty_concurrent_describe_calls_are_each_answered(stack) -> None:
     describe = stack.node.create_client(DescribePath, "/describe_path", qos_profile=DEEP)
     assert describe.wait_for_service(timeout_sec=30)
     futures = [describe.call_async(DescribePath.Request(path=["a", "b", "c"][: 2 + i % 2]))
                for i in range(DESCRIBE_CALLS)]
     answered = _wait_all(futures, 60)
     assert answered == DESCRIBE_CALLS, f"{answered} of {DESCRIBE_CALLS} describe calls answered"
-    assert all(f.result().success for f in futures)
+    # past the speaker's 16 waiting calls the answer is "overloaded" (test_nodes_overload)
+    assert all(f.result().success or f.result().message.startswith("overloaded") for f in futures)
 
 
 def test_twenty_concurrent_goals_are_each_answered(stack) -> None:
