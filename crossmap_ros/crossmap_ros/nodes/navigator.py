@@ -434,7 +434,7 @@ class Navigator(Node):
                 run, self._pending = self._pending, None
                 self._active = run
             try:
-                self._announce_goal(run.goal_id)
+                self._publish_active_goal(run.goal_id)
                 reason, message = self._navigate(run)
             except _RunEnded as ended:
                 reason, message = ended.reason, ended.message
@@ -444,9 +444,9 @@ class Navigator(Node):
             with self._lock:
                 self._active = None
             self._finish(run, reason, message)
-            self._announce_goal("")
+            self._publish_active_goal("")
 
-    def _announce_goal(self, goal_id: str) -> None:
+    def _publish_active_goal(self, goal_id: str) -> None:
         """Tell the map server whose waypoints to take ("" when idle), and wait until it has heard.
 
         The map server accepts a waypoint only when it carries the announced goal id, so a third
@@ -608,12 +608,12 @@ class Navigator(Node):
                         unknown_words=_shown(run.unknown_words))
         run.result = result
         try:
-            self._announce(run, reason, message, result)
+            self._publish_outcome(run, reason, message, result)
         finally:
             if run.waiter is not None:
                 run.waiter.set_result(None)
 
-    def _announce(self, run: _Run, reason: int, message: str, result: Any) -> None:
+    def _publish_outcome(self, run: _Run, reason: int, message: str, result: Any) -> None:
         """Path (latched), log line and diagnostics of a run that just ended."""
         if run.path:
             msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
