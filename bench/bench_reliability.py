@@ -163,6 +163,8 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=20, help="SIGTERM trials")
     parser.add_argument("--warmup", type=int, default=500, help="soak episodes left out of the RSS slope")
     parser.add_argument("--max-steps", type=int, default=5, help="navigator step limit per soak episode")
+    parser.add_argument("--runtime", default="auto", choices=("auto", "torch", "onnx"),
+                        help="the soaked navigator's step runtime (its `runtime` parameter)")
     parser.add_argument("--seed", type=int, default=16)
     parser.add_argument("--describe-calls", type=int, default=200, help="concurrent describe calls of the burst")
     parser.add_argument("--goals", type=int, default=150, help="concurrent goals of the burst")
@@ -190,11 +192,13 @@ def main() -> int:
               f"{len(episodes)} val_unseen episodes)")
         print(f"model   : {origin}; speaker: {speaker_origin}; cpu, 1 torch thread; nodes as separate processes")
         print(f"config  : soak {args.episodes} episodes (max_steps {args.max_steps}), RSS every {SAMPLE_EVERY}, "
-              f"slope from episode {args.warmup}; SIGTERM trials {args.trials}; ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
+              f"slope from episode {args.warmup}; navigator runtime {args.runtime}; SIGTERM trials {args.trials}; "
+              f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}")
         processes = [
             NodeProcess("map_server", {**common, "scan": first.scan, "start_node": first.path[0]},
                         log_path=scratch / "map_server.log"),
-            NodeProcess("navigator", {**common, "max_steps": args.max_steps}, log_path=scratch / "navigator.log"),
+            NodeProcess("navigator", {**common, "max_steps": args.max_steps, "runtime": args.runtime},
+                        log_path=scratch / "navigator.log"),
             NodeProcess("speaker", {**common, "beam_size": 1}, log_path=scratch / "speaker.log"),
         ]
         try:
