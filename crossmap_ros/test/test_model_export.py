@@ -20,6 +20,7 @@ from crossmap_ros.model.language import load_minilm_embeddings
 from crossmap_ros.model.shipped import ENV_VAR, ShippedModelMissing, default_checkpoint, default_speaker
 from crossmap_ros.train.scoring import NavigatorScorer
 from crossmap_ros.world.procedural import generate_world
+from crossmap_ros.world.spoken import REWRITES
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)
@@ -76,7 +77,7 @@ def test_card_and_metrics_are_measured_on_the_exported_pair(exported) -> None:
     original = NavigatorScorer(world, exported["run"] / "best").score(world.split("val_unseen"))
     assert abs(metrics["navigator"]["val_unseen"]["SR"] - original["SR"]) <= 0.06  # fp16 storage
     assert metrics["navigator"]["val_unseen"]["count"] == original["count"]
-    assert set(metrics["robustness"]) == {"asr", "polite", "synonyms", "spoken"}
+    assert set(metrics["robustness"]) == set(REWRITES)  # misheard included
     speaker = metrics["speaker"]["val_unseen"]
     assert "rooms_on_path" in speaker["rooms"] and speaker["rooms_human"]["rooms_on_path"] > 0.9  # NaN: names none
     assert metrics["stale_check"]["count"] == min(200, original["count"])
