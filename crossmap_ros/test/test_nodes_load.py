@@ -7,7 +7,6 @@ QoS), so most of a burst was dropped without a word. The callers here queue deep
 
 from __future__ import annotations
 
-import time
 
 import pytest
 
@@ -17,9 +16,9 @@ from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
     SCAN,
     client,
     nodes,
+    start_burst_stack,
     tiny_world,
-    write_checkpoint,
-    write_speaker_checkpoint,
+    wait_all,
 )
 
 from crossmap_interfaces.action import FollowInstruction  # noqa: E402
@@ -37,21 +36,8 @@ DEEP = QoSProfile(depth=100)  # the caller's own queues: deep enough for its bur
 
 @pytest.fixture(scope="module")
 def stack(nodes, tiny_world, client, tmp_path_factory):
-    cmt = write_checkpoint(tmp_path_factory.mktemp("ckpt") / "walk")
-    write_speaker_checkpoint(cmt)
-    nodes.start("map_server", {"world": str(tiny_world), "scan": SCAN, "start_node": "a", "speed_mps": 20.0})
-    nodes.start("navigator", {"checkpoint": str(cmt), "max_steps": 3})
-    nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(cmt), "beam_size": 1})
-    client.wait_until_ready(timeout_s=60)
-    assert client.describe_path(["a", "b"]).success  # warm: the first call loads lazily
+    start_burst_stack(nodes, tiny_world, client, tmp_path_factory.mktemp("ckpt"), beam_size=1)
     return client
-
-
-def _wait_all(futures: list, timeout_s: float) -> int:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not all(f.done() for f in futures):
-        time.sleep(0.05)
-    return sum(f.done() for f in futures)
 
 
 def test_fifty_concurrent_describe_calls_are_each_answered(stack) -> None:
@@ -59,7 +45,7 @@ def test_fifty_concurrent_describe_calls_are_each_answered(stack) -> None:
     assert describe.wait_for_service(timeout_sec=30)
     futures = [describe.call_async(DescribePath.Request(path=["a", "b", "c"][: 2 + i % 2]))
                for i in range(DESCRIBE_CALLS)]
-    answered = _wait_all(futures, 60)
+    answered = wait_all(futures, 60)
     assert answered == DESCRIBE_CALLS, f"{answered} of {DESCRIBE_CALLS} describe calls answered"
     # past the speaker's 16 waiting calls the answer is "overloaded" (test_nodes_overload)
     assert all(f.result().success or f.result().message.startswith("overloaded") for f in futures)
@@ -71,12 +57,12 @@ def test_twenty_concurrent_goals_are_each_answered(stack) -> None:
         burst.wait_until_ready(timeout_s=30, speaker=False)
         sent = [burst._follow.send_goal_async(FollowInstruction.Goal(instruction=f"walk {i}", max_steps=2))
                 for i in range(GOALS)]
-        answered = _wait_all(sent, 30)
+        answered = wait_all(sent, 30)
         assert answered == GOALS, f"{answered} of {GOALS} goals got a goal response"
         handles = [future.result() for future in sent]
         assert all(handle.accepted for handle in handles)
         results = [handle.get_result_async() for handle in handles]
-        assert _wait_all(results, 60) == GOALS
+        assert wait_all(results, 60) == GOALS
     reasons = [future.result().result.reason for future in results]
     assert reasons.count(Result.REASON_STEP_LIMIT) == 1, reasons  # the newest wins (pre-emption rule)
     assert reasons.count(Result.REASON_PREEMPTED) == GOALS - 1, reasons

@@ -8,7 +8,6 @@ describe calls and about a third of 150 goals got no answer at all.
 
 from __future__ import annotations
 
-import time
 
 import pytest
 
@@ -18,9 +17,9 @@ from test_nodes_support import (  # noqa: E402,F401  (fixtures are used by name)
     SCAN,
     client,
     nodes,
+    start_burst_stack,
     tiny_world,
-    write_checkpoint,
-    write_speaker_checkpoint,
+    wait_all,
 )
 
 from crossmap_interfaces.action import FollowInstruction  # noqa: E402
@@ -37,28 +36,14 @@ DEFAULT_QOS_GOALS = 10  # rclpy's default depth: what a third-party client can s
 
 @pytest.fixture(scope="module")
 def stack(nodes, tiny_world, client, tmp_path_factory):
-    cmt = write_checkpoint(tmp_path_factory.mktemp("ckpt") / "walk")
-    write_speaker_checkpoint(cmt)
-    nodes.start("map_server", {"world": str(tiny_world), "scan": SCAN, "start_node": "a", "speed_mps": 20.0})
-    navigator = nodes.start("navigator", {"checkpoint": str(cmt), "max_steps": 3})
-    nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(cmt), "beam_size": 3})
-    client.wait_until_ready(timeout_s=60)
-    assert client.describe_path(["a", "b"]).success  # warm: the first call loads lazily
-    return client, navigator
-
-
-def _wait_all(futures: list, timeout_s: float) -> int:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline and not all(f.done() for f in futures):
-        time.sleep(0.05)
-    return sum(f.done() for f in futures)
+    return client, start_burst_stack(nodes, tiny_world, client, tmp_path_factory.mktemp("ckpt"), beam_size=3)
 
 
 def test_two_hundred_concurrent_describe_calls_are_each_answered_done_or_overloaded(stack) -> None:
     client, _ = stack
     requests = [DescribePath.Request(path=["a", "b", "c", "d"][: 2 + i % 3]) for i in range(DESCRIBE_CALLS)]
     futures = [client._describe.call_async(request) for request in requests]
-    answered = _wait_all(futures, 90)
+    answered = wait_all(futures, 90)
     assert answered == DESCRIBE_CALLS, f"{answered} of {DESCRIBE_CALLS} describe calls answered"
     answers = [f.result() for f in futures]
     unexplained = [a.message for a in answers if not a.success and not a.message.startswith("overloaded")]
@@ -77,11 +62,11 @@ def test_a_burst_of_150_goals_is_each_rejected_or_accepted_and_ended(stack) -> N
         burst.wait_until_ready(timeout_s=30, speaker=False)
         sent = [burst._follow.send_goal_async(FollowInstruction.Goal(instruction=f"walk {i}", max_steps=2))
                 for i in range(GOALS)]
-        answered = _wait_all(sent, 60)
+        answered = wait_all(sent, 60)
         assert answered == GOALS, f"{answered} of {GOALS} goals got a goal response"
         accepted = [f.result() for f in sent if f.result().accepted]
         results = [handle.get_result_async() for handle in accepted]
-        assert _wait_all(results, 90) == len(accepted), f"of {len(accepted)} accepted goals, some got no result"
+        assert wait_all(results, 90) == len(accepted), f"of {len(accepted)} accepted goals, some got no result"
     reasons = [future.result().result.reason for future in results]
     assert reasons.count(Result.REASON_STEP_LIMIT) + reasons.count(Result.REASON_STOPPED) <= 1, reasons
     rejected = GOALS - len(accepted)
@@ -99,9 +84,9 @@ def test_a_default_qos_client_gets_every_goal_of_its_depth_answered(stack) -> No
         assert default.wait_for_server(timeout_sec=30)
         sent = [default.send_goal_async(FollowInstruction.Goal(instruction=f"walk {i}", max_steps=2))
                 for i in range(DEFAULT_QOS_GOALS)]
-        assert _wait_all(sent, 60) == DEFAULT_QOS_GOALS
+        assert wait_all(sent, 60) == DEFAULT_QOS_GOALS
         accepted = [f.result() for f in sent if f.result().accepted]
         results = [handle.get_result_async() for handle in accepted]
-        assert _wait_all(results, 60) == len(accepted)
+        assert wait_all(results, 60) == len(accepted)
     finally:
         default.destroy()

@@ -96,6 +96,27 @@ def write_speaker_checkpoint(cmt_dir: Path) -> Path:
     return save_checkpoint(cmt_dir / "speaker", CrossMapSpeaker(config))
 
 
+def start_burst_stack(nodes, tiny_world: Path, client, directory: Path, beam_size: int):
+    """map_server + navigator + speaker on a walking CMT and its speaker, ready and warmed (the
+    first describe call loads lazily): the stack the burst tests fire at. Returns the navigator."""
+    cmt = write_checkpoint(directory / "walk")
+    write_speaker_checkpoint(cmt)
+    nodes.start("map_server", {"world": str(tiny_world), "scan": SCAN, "start_node": "a", "speed_mps": 20.0})
+    navigator = nodes.start("navigator", {"checkpoint": str(cmt), "max_steps": 3})
+    nodes.start("speaker", {"world": str(tiny_world), "checkpoint": str(cmt), "beam_size": beam_size})
+    client.wait_until_ready(timeout_s=60)
+    assert client.describe_path(["a", "b"]).success
+    return navigator
+
+
+def wait_all(futures: list, timeout_s: float) -> int:
+    """Wait until every future is done or `timeout_s` passed; how many are done."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not all(f.done() for f in futures):
+        time.sleep(0.05)
+    return sum(f.done() for f in futures)
+
+
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0, period_s: float = 0.05) -> bool:
     """Poll `predicate` until it holds or `timeout_s` passes."""
     deadline = time.monotonic() + timeout_s
