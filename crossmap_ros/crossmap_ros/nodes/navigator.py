@@ -71,6 +71,7 @@ from crossmap_ros.nodes.common import (
     ros_yaw,
     spin_nodes,
 )
+from crossmap_ros.nodes.heap import release_freed_memory
 from crossmap_ros.nodes.rviz import instruction_marker
 from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
 from crossmap_ros.model.contract import MAX_STEPS
@@ -445,6 +446,7 @@ class Navigator(Node):
                 self._active = None
             self._finish(run, reason, message)
             self._publish_active_goal("")
+            release_freed_memory()  # between runs: no step is waiting on it
 
     def _publish_active_goal(self, goal_id: str) -> None:
         """Tell the map server whose waypoints to take ("" when idle), and wait until it has heard.
