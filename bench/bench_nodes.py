@@ -43,17 +43,13 @@ def _percentiles(samples: list[float]) -> str:
 
 
 def _machine() -> str:
-    cpu = platform.processor() or "?"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import torch
 
-    return (f"{platform.node()} | {cpu} | {os.cpu_count()} cores | Python {platform.python_version()} | "
+    from crossmap_ros.model.hardware import bf16_units, cpu_model_and_flags
+
+    cpu = cpu_model_and_flags()[0] or "?"
+    units = ", ".join(bf16_units()) or "no bf16 units"
+    return (f"{platform.node()} | {cpu} ({units}) | {os.cpu_count()} cores | Python {platform.python_version()} | "
             f"torch {torch.__version__} | RMW {os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp (default)')}")
 
 

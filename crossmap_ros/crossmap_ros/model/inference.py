@@ -15,6 +15,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -26,6 +27,9 @@ from .language import InstructionTokenizer, blank_instructions
 from .lexicon import Lexicon, Reading
 from .policy_loader import load_policy
 from .precision import PrecisionChoice, dtype_of, resolve_precision
+
+if TYPE_CHECKING:
+    from .onnx_step import OnnxStep
 
 
 RUNTIMES = ("auto", "torch", "onnx")
@@ -96,11 +100,12 @@ class NavigationPolicy:
         self._action = None
         self._finished = True
         candidates, self.runtime_reason = self._candidates(model, choice, runtime)
+        graph = None
         if len(candidates) > 1:
-            candidates, choice = self._fastest(model, candidates, choice)
+            candidates, choice, graph = self._fastest(model, candidates, choice)
         self.precision: PrecisionChoice = choice
         self.runtime = candidates[0][1]
-        self._use(model, *candidates[0])
+        self._use(model, *candidates[0], graph)
 
     def _candidates(self, model: NavigationModel, choice: PrecisionChoice,
                     runtime: str) -> tuple[list[tuple[str, str]], str]:
@@ -130,29 +135,33 @@ class NavigationPolicy:
             return f"no {STEP_FILE} beside the weights (crossmap export-model writes one)"
         return runtime_problem()
 
-    def _use(self, model: NavigationModel, precision: str, runtime: str) -> None:
+    def _use(self, model: NavigationModel, precision: str, runtime: str, graph: OnnxStep | None = None) -> None:
+        """Run `model` in `precision` on `runtime`; `graph`: the step graph already loaded for it."""
         self.dtype = dtype_of(precision)
         self.model = model.to(self.device, self.dtype).eval()
         self._model_step = self.model.step
         if runtime == "onnx":
             from .onnx_step import OnnxStep
 
-            self._model_step = OnnxStep.beside(self._checkpoint, self.model)
+            self._model_step = graph or OnnxStep.beside(self._checkpoint, self.model)
 
-    def _fastest(self, model: NavigationModel, candidates: list[tuple[str, str]],
-                 choice: PrecisionChoice) -> tuple[list[tuple[str, str]], PrecisionChoice]:
-        """`candidates` fastest first, by the median of a few timed steps on this machine."""
-        medians = {}
+    def _fastest(self, model: NavigationModel, candidates: list[tuple[str, str]], choice: PrecisionChoice
+                 ) -> tuple[list[tuple[str, str]], PrecisionChoice, OnnxStep | None]:
+        """`candidates` fastest first, by the median of a few timed steps on this machine, and the
+        step graph loaded for the probe (so the winner does not load and verify it again)."""
+        medians, graph = {}, None
         for candidate in candidates:
             self._use(copy.deepcopy(model), *candidate)
             medians[candidate] = self.probe_step_ms()
+            if candidate[1] == "onnx":
+                graph = self._model_step
         ranked = sorted(candidates, key=medians.get)
         timing = ", ".join(f"{p} {r} {ms:.2f} ms" for (p, r), ms in medians.items())
         self.runtime_reason += f"; batch-1 step measured {timing} -> {ranked[0][1]}"
         if len({p for p, _ in candidates}) > 1:
             choice = PrecisionChoice("auto", ranked[0][0], f"{choice.reason}; measured {timing} -> {ranked[0][0]}",
                                      cpu=choice.cpu)
-        return ranked, choice
+        return ranked, choice, graph
 
     def probe_step_ms(self, steps: int = 6, rounds: int = 2) -> float:
         """Median CPU milliseconds of one step on random panoramas and four edges (ends the episode)."""
