@@ -36,6 +36,12 @@ RUNTIMES = ("auto", "torch", "onnx")
 """Where the batch-1 step runs: ONNX Runtime (model/onnx_step.py) or torch; auto: the faster here."""
 
 
+def check_runtime(runtime: str) -> None:
+    """ValueError for a runtime NavigationPolicy does not know."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"unknown runtime {runtime!r}; choose from {RUNTIMES}")
+
+
 @dataclass(frozen=True)
 class CandidateEdge:
     target_id: str
@@ -85,8 +91,7 @@ class NavigationPolicy:
         timed on a few steps and the fastest kept, since at batch 1 the step is bound by operator
         overhead more than by arithmetic. `self.precision` and `self.runtime_reason` say what was
         chosen and why. Without a `contract`, the one of a checkpoint without training info."""
-        if runtime not in RUNTIMES:
-            raise ValueError(f"unknown runtime {runtime!r}; choose from {RUNTIMES}")
+        check_runtime(runtime)
         choice = resolve_precision(precision, device)
         self.device = torch.device(device)
         self.config = model.config

@@ -130,9 +130,13 @@ def precision_problem(precision: str, device: str) -> str:
 
 def runtime_problem(runtime: str) -> str:
     """Why the navigator cannot take `runtime` ("" when it can), before any model is loaded."""
-    from crossmap_ros.model.inference import RUNTIMES
+    from crossmap_ros.model.inference import check_runtime
 
-    return "" if runtime in RUNTIMES else f"parameter 'runtime': unknown runtime {runtime!r}; choose from {RUNTIMES}"
+    try:
+        check_runtime(runtime)
+    except ValueError as error:
+        return f"parameter 'runtime': {error}"
+    return ""
 
 
 def device_problem(device: str) -> str:
