@@ -31,6 +31,17 @@ if (( ${#missing[@]} )); then
     exit 1
   fi
 fi
+# The navigator's general knowledge of words reads WordNet from the system package
+# (model/wordnet.py); without it the navigator runs and says that it reads without it.
+if [[ -z "${CROSSMAP_WORDNET:-}" && ! -f /usr/share/wordnet/index.noun ]]; then
+  if [[ $(id -u) -eq 0 ]] && command -v apt-get >/dev/null; then
+    log "installing wordnet-base (WordNet 3.0, for the navigator's general knowledge of words)"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq wordnet-base >/dev/null
+  else
+    log "no WordNet database: the navigator reads unknown words without general knowledge" \
+        "(install it: sudo apt-get install wordnet-base)"
+  fi
+fi
 "$PY" -c 'import venv, ensurepip' 2>/dev/null || {
   log "$PY lacks venv/ensurepip (Debian: apt-get install python3-venv)"; exit 1; }
 

@@ -194,6 +194,13 @@ class NavigationPolicy:
         return cls(loaded.model, device, precision, loaded.contract, runtime, checkpoint=path, lexicon=loaded.lexicon)
 
     @property
+    def reading_note(self) -> str:
+        """How instructions are read before the model sees them (for startup logs)."""
+        if self.lexicon is None:
+            return "as heard (the checkpoint has no lexicon.json)"
+        return f"{len(self.lexicon.words)}-word lexicon, {self.lexicon.knowledge_note}"
+
+    @property
     def steps_taken(self) -> int:
         return 0 if self._cache is None else self._cache.length
 

@@ -4,24 +4,32 @@ A speech front end splits, joins and misspells words ("bath room", "livingroom",
 model only ever saw its training instructions' words. `Lexicon.read` rewrites each word it does
 not know, in this order, and leaves every known word (and all punctuation) as it was:
   join   a word and the next one together are a known word ("bath room" -> "bathroom");
+  know   with general knowledge (model/knowledge.py, WordNet), a span of one to three words that
+         holds an unknown word, or a bigram training never used, is read as the known word or
+         phrase WordNet relates it to ("bedchamber" -> "bedroom", "wander" -> "go");
   split  the word is two known words run together ("livingroom" -> "living room");
   fuzzy  exactly one known word is nearest within `max_edits` letter edits (insert, delete,
          substitute, swap two neighbours): 1 for 4-7 letters, 2 from 8 ("kitchin" -> "kitchen");
          two equally near words leave it unknown.
 What is still unknown is returned, so the robot can say which words it did not understand. The
-lexicon is stored beside the weights as lexicon.json (`write_lexicon`), built from the training
-instructions, so it names no test word; the same rule runs on the robot and in evaluation.
+lexicon is stored beside the weights as lexicon.json (`write_lexicon`): the training instructions'
+words and their bigrams, so it names no test word; the same rule runs on the robot, in evaluation
+and on training instructions read through a checkpoint (TrainingWorld.load).
 """
 
 from __future__ import annotations
 
 import json
 import re
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from crossmap_ros.world.r2r import Episode
+
+from .knowledge import MAX_SPAN, Knowledge
+from .wordnet import open_wordnet
 
 LEXICON_FILE = "lexicon.json"
 _WORD = re.compile(r"[A-Za-z]+(?:'[A-Za-z]+)?")
@@ -38,13 +46,29 @@ class Reading:
 class Lexicon:
     """The set of known words (lower case) and the reading rule of the module docstring."""
 
-    def __init__(self, words: Iterable[str]) -> None:
+    def __init__(self, words: Iterable[str], phrases: Iterable[str] = (), knowledge: Knowledge | None = None,
+                 knowledge_note: str = "no general knowledge") -> None:
         self.words = frozenset(w.lower() for w in words)
+        self.phrases = frozenset(p.lower() for p in phrases)
+        """Bigrams of the training instructions ("living room"): a known pair WordNet is not asked about."""
+        self.knowledge = knowledge
+        self.knowledge_note = knowledge_note
+        """What general knowledge this lexicon reads with, or why it has none (for startup logs)."""
         self._sorted = sorted(self.words)
 
     @classmethod
     def from_texts(cls, texts: Iterable[str]) -> Lexicon:
-        return cls(w.lower() for text in texts for w in _WORD.findall(text))
+        texts = list(texts)
+        return cls((w.lower() for text in texts for w in _WORD.findall(text)), training_bigrams(texts))
+
+    def with_general_knowledge(self) -> Lexicon:
+        """This lexicon reading with WordNet (model/knowledge.py), or as it is, with the reason,
+        where the database or NLTK is missing."""
+        wordnet, why = open_wordnet()
+        if wordnet is None:
+            return Lexicon(self.words, self.phrases, None, f"no general knowledge: {why}")
+        return Lexicon(self.words, self.phrases, Knowledge(wordnet, self.words, self.phrases),
+                       "general knowledge from WordNet 3.0")
 
     def known(self, word: str) -> bool:
         return word.lower() in self.words
@@ -75,8 +99,24 @@ class Lexicon:
         joined = (m.group(0) + nxt.group(0)).lower()
         return joined in self.words and not (self.known(m.group(0)) and self.known(nxt.group(0)))
 
+    def _known_span(self, text: str, matches: list[re.Match[str]], i: int) -> tuple[str, int] | None:
+        """General knowledge's reading of the longest span from word i it places: (known word or
+        phrase, words used), or None."""
+        if self.knowledge is None:
+            return None
+        for n in range(min(MAX_SPAN, len(matches) - i), 0, -1):
+            span = matches[i:i + n]
+            if any(text[a.end():b.start()] != " " for a, b in zip(span, span[1:])):
+                continue  # a phrase is words one space apart, not across punctuation
+            words = tuple(m.group(0).lower() for m in span)
+            if self.knowledge.is_candidate(words):
+                placement = self.knowledge.place(" ".join(words))
+                if placement is not None:
+                    return placement.known, n
+        return None
+
     def read(self, text: str) -> Reading:
-        """`text` with every word it does not know joined, split or matched where the rule can."""
+        """`text` with every word it does not know joined, placed, split or matched where the rule can."""
         matches = list(_WORD.finditer(text))
         pieces, unknown, last, i = [], [], 0, 0
         while i < len(matches):
@@ -84,8 +124,13 @@ class Lexicon:
             word = m.group(0).lower()
             replacement, end = None, m.end()
             nxt = matches[i + 1] if i + 1 < len(matches) else None
-            if self._joins(text, m, nxt):
+            joins = self._joins(text, m, nxt)
+            known_span = None if joins else self._known_span(text, matches, i)
+            if joins:
                 replacement, end, i = word + nxt.group(0).lower(), nxt.end(), i + 1
+            elif known_span is not None:
+                replacement, used = known_span
+                end, i = matches[i + used - 1].end(), i + used - 1
             elif not self.known(word):
                 replacement = self._split(word) or self._fuzzy(word)
                 if replacement is None and word not in unknown:
@@ -124,23 +169,40 @@ def edit_distance(a: str, b: str, limit: int) -> int:
     return previous[-1]
 
 
+def training_bigrams(texts: Iterable[str], min_count: int = 2) -> set[str]:
+    """Adjacent word pairs (lower case, one space apart) used at least `min_count` times."""
+    counts: Counter[str] = Counter()
+    for text in texts:
+        matches = list(_WORD.finditer(text))
+        counts.update(f"{a.group(0)} {b.group(0)}".lower() for a, b in zip(matches, matches[1:])
+                      if text[a.end():b.start()] == " ")
+    return {pair for pair, n in counts.items() if n >= min_count}
+
+
 def write_lexicon(checkpoint: Path, texts: Iterable[str], source: str) -> Path:
-    """CHECKPOINT/lexicon.json: the words of `texts` (the training instructions) and their source."""
+    """CHECKPOINT/lexicon.json: the words and bigrams of `texts` (the training instructions) and their source."""
     lexicon = Lexicon.from_texts(texts)
     path = Path(checkpoint) / LEXICON_FILE
-    path.write_text(json.dumps({"source": source, "words": sorted(lexicon.words)}, indent=0) + "\n")
+    record = {"source": source, "words": sorted(lexicon.words), "phrases": sorted(lexicon.phrases)}
+    path.write_text(json.dumps(record, indent=0) + "\n")
     return path
 
 
-def load_lexicon(checkpoint: Path) -> Lexicon | None:
-    """The lexicon stored beside a checkpoint's weights, or None for a checkpoint without one."""
+def load_lexicon(checkpoint: Path, general_knowledge: bool = True) -> Lexicon | None:
+    """The lexicon stored beside a checkpoint's weights (reading with WordNet where the system has
+    it, unless `general_knowledge` is False), or None for a checkpoint without one. A file from
+    before bigrams were stored has no "phrases": general knowledge then asks only about spans
+    holding an unknown word."""
     path = Path(checkpoint) / LEXICON_FILE
     if not path.is_file():
         return None
     try:
-        words = json.loads(path.read_text())["words"]
-    except (ValueError, KeyError, TypeError) as error:
+        record = json.loads(path.read_text())
+        words, phrases = record["words"], record.get("phrases", [])
+    except (ValueError, KeyError, TypeError, AttributeError) as error:
         raise ValueError(f"{path}: not a lexicon file ({error})") from None
-    if not isinstance(words, list) or not all(isinstance(w, str) for w in words):
-        raise ValueError(f"{path}: 'words' must be a list of strings")
-    return Lexicon(words)
+    for name, value in (("words", words), ("phrases", phrases)):
+        if not isinstance(value, list) or not all(isinstance(w, str) for w in value):
+            raise ValueError(f"{path}: '{name}' must be a list of strings")
+    lexicon = Lexicon(words, phrases)
+    return lexicon.with_general_knowledge() if general_knowledge else lexicon

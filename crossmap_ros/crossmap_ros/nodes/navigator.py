@@ -277,7 +277,7 @@ class Navigator(Node):
                 f"policy from {self._checkpoint} on {self._device} (view_dim {self._view_dim}); "
                 f"precision {self._policy.precision.used} ({self._policy.precision.reason}); "
                 f"step in {self._policy.runtime} ({self._policy.runtime_reason}); "
-                f"edges via {edges_service}"
+                f"words: {self._policy.reading_note}; edges via {edges_service}"
             )
             if self._policy.precision.warning:
                 self.get_logger().warning(self._policy.precision.warning)

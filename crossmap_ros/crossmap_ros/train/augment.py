@@ -44,6 +44,15 @@ def augment_text(text: str, rng: np.random.Generator, vocabulary: Vocabulary = A
     return text
 
 
+def lexicon_texts(texts: Sequence[str], prob: float, seed: int = 0) -> list[str]:
+    """The instructions a model trained with augmentation `prob` learnt words from: `texts`, and
+    with prob > 0 one rewrite of each (its lexicon must hold the augmentation words too, or the
+    robot would read words the model knows as unknown)."""
+    if prob <= 0.0:
+        return list(texts)
+    return [*texts, *(augment_text(text, np.random.default_rng([seed, i])) for i, text in enumerate(texts))]
+
+
 @dataclass
 class AugmentedDataset(InstructionDataset):
     """An InstructionDataset whose `text()` rewrites a `prob` share of the rows (see module doc)."""

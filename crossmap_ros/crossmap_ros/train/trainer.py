@@ -28,7 +28,7 @@ from crossmap_ros.train import distributed as dist_utils
 from crossmap_ros.train.checkpointing import STATE_FILE, load_state, save_policy, save_state
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, plot_curves
-from crossmap_ros.train.augment import augment_dataset, for_update
+from crossmap_ros.train.augment import augment_dataset, for_update, lexicon_texts
 from crossmap_ros.train.data import epoch_batches
 from crossmap_ros.train.env import NavEnv
 from crossmap_ros.train.evaluate import policy_trajectories, score
@@ -248,8 +248,11 @@ class Trainer:
                             {"update": self.update, "split": self.select_split,
                              "metrics": results[self.select_split]["metrics"],
                              "ablation": self.options.ablation, "max_steps": self.config.max_steps},
-                            (text for ep in self.world.split("train") for text in ep.instructions),
-                            f"R2R_train.json of {Path(self.options.world).resolve()}")
+                            lexicon_texts([text for ep in self.world.split("train") for text in ep.instructions],
+                                          self.config.language_augment, self.config.seed),
+                            f"R2R_train.json of {Path(self.options.world).resolve()}"
+                            + (f" with language augmentation {self.config.language_augment}"
+                               if self.config.language_augment > 0 else ""))
             plot_curves(self.out / "train.csv", self.out / "eval.csv", self.out / "curves.png")
         dist_utils.barrier(self.info)
 
