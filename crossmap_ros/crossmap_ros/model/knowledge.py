@@ -3,21 +3,23 @@ knows through WordNet's relations, never through a list of words.
 
 The known words are the lexicon's (the training instructions', model/lexicon.py) and the known
 phrases its training bigrams that WordNet lists as one lemma ("living room", "dining room").
-A span of one to three words that holds a word the lexicon lacks (or a bigram training never used)
-and that WordNet lists as a noun or verb lemma is placed so:
-  1. its senses s, each weighted by how often WordNet's sense-tagged corpus uses the span in that
-     sense, P(s | span) = (count + 1) / sum(count + 1) over its senses;
+A span of one to three words that holds a word the lexicon lacks (or a pair of known words that
+training never put together) and that WordNet lists as a noun or verb lemma is placed so:
+  1. its senses s, each weighted by its sense-tagged count relative to the span's most used
+     sense (add-one), times the share of the known words' senses in s's lexicographer file
+     (noun.artifact, verb.motion, ...: the navigator's domain); senses under MIN_SENSE of the
+     best are dropped ("can" as a toilet);
   2. the synsets within two steps of s: s itself (synonyms, distance 0), its hypernyms and
      hyponyms (1), their hypernyms and the hypernyms' other hyponyms (2);
-  3. each such synset r that is a sense of a known word k scores P(s | span) * P(r | k) * DECAY**d,
-     with P(r | k) weighted in the same way, so a rare sense of either word counts little
-     ("can" meaning a toilet);
+  3. each such synset r that is one of a known word k's main senses (weight at least MIN_SENSE,
+     weighted as in 1, and listing k itself, not a base form: the known "left" is a direction,
+     not the past of "leave") scores weight(s) * weight(r | k) * DECAY**d;
   4. a noun synset that is an ancestor of another known word's sense ("room" above "kitchen") is
-     a category, not a place, and is reached only as a synonym;
-  5. the best known word must score at least MIN_SCORE and MARGIN times the best one that is not
-     its synonym there (two rooms equally near leave the span unplaced).
-The constants were set on the training-side augmentation vocabulary (world/spoken.AUGMENT), not
-on the held-out one the robustness copies use.
+     a category, not a place, and counts only as a synonym;
+  5. the best known word must score at least MIN_SCORE and MARGIN times the best one reached
+     through a synset unrelated to its own (two rooms equally near leave the span unplaced).
+The constants were set on the training-side augmentation vocabulary (world/spoken.AUGMENT) placed
+against the generator's words, never on the held-out vocabulary the robustness copies use.
 """
 
 from __future__ import annotations
@@ -129,14 +131,16 @@ class Knowledge:
         return near
 
     def is_candidate(self, words: tuple[str, ...]) -> bool:
-        """Whether a span is one to place: holds an unknown word (or is an unused bigram) and
-        WordNet lists it as a lemma."""
-        text = " ".join(words).lower()
-        if not 1 <= len(words) <= MAX_SPAN or text in self.phrases:
+        """Whether a span is one to place: holds an unknown word, or a pair of known words that
+        training never put together, and WordNet lists it as a lemma."""
+        words = tuple(w.lower() for w in words)
+        if not 1 <= len(words) <= MAX_SPAN:
             return False
-        if all(w.lower() in self.words for w in words) and (len(words) == 1 or not self.phrases):
-            return False
-        return self._is_lemma(text)
+        if all(w in self.words for w in words):
+            pairs = {f"{a} {b}" for a, b in zip(words, words[1:])}
+            if not self.phrases or pairs <= self.phrases:
+                return False  # training used every pair of it ("walk out of"): the model knows it
+        return self._is_lemma(" ".join(words))
 
     def place(self, text: str) -> Placement | None:
         """The known word or phrase `text` (an unknown word or phrase) means, or None (cached: a
