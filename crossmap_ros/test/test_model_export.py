@@ -88,6 +88,39 @@ def test_card_and_metrics_are_measured_on_the_exported_pair(exported) -> None:
         assert needle in card, needle
 
 
+def test_the_card_names_files_digests_and_how_instructions_are_read(exported) -> None:
+    out = exported["out"]
+    report = json.loads((out / "metrics.json").read_text())
+    digests = report["provenance"]["storage"]["weights_sha256"]
+    assert digests == {"cmt": weights_digest(out / "cmt"), "speaker": weights_digest(out / "speaker")}
+    assert {"cmt/step.onnx", "cmt/lexicon.json"} <= set(report["provenance"]["storage"]["files"])
+    reading = report["metrics"]["reading"]
+    assert reading["lexicon_words"] > 10 and reading["lexicon_phrases"] > 10 and reading["knowledge"]
+    card = (out / "MODEL.md").read_text()
+    assert f"cmt `{digests['cmt'][:16]}...`" in card and "cmt/step.onnx" in card and reading["knowledge"] in card
+
+
+def test_a_reexport_keeps_the_training_provenance_and_remeasures(exported, tmp_path: Path, capsys) -> None:
+    """Re-exporting shipped weights (e.g. for a new card) keeps how they were trained."""
+    out, again = exported["out"], tmp_path / "again"
+    assert main(["export-model", "--checkpoint", str(out / "cmt"), "--speaker", str(out / "speaker"),
+                 "--world", str(exported["world"]), "--out", str(again),
+                 "--provenance-from", str(out / "metrics.json")]) == 0
+    before = json.loads((out / "metrics.json").read_text())
+    after = json.loads((again / "metrics.json").read_text())
+    for key in ("commands", "commit", "cmt_run", "speaker_run"):
+        assert after["provenance"][key] == before["provenance"][key], key
+    assert after["provenance"]["reexport_of"]["exported_utc"] == before["provenance"]["exported_utc"]
+    assert after["provenance"]["storage"]["weights_sha256"] == before["provenance"]["storage"]["weights_sha256"]
+    assert after["metrics"]["navigator"]["val_unseen"]["SR"] == before["metrics"]["navigator"]["val_unseen"]["SR"]
+    assert "re-exported from the weights of the card exported" in (again / "MODEL.md").read_text()
+    assert main(["export-model", "--checkpoint", str(out / "cmt"), "--speaker", str(out / "speaker"),
+                 "--world", str(exported["world"]), "--out", str(tmp_path / "bad"),
+                 "--provenance-from", str(out / "cmt" / "config.json")]) != 0
+    assert "config.json: not a model card's metrics.json" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # nothing half-written
+
+
 def test_a_raw_actions_speaker_pairs_with_a_new_cmt_but_an_o_a_speaker_does_not(exported, tmp_path: Path) -> None:
     """Re-exporting the shipped raw-actions speaker beside a retrained CMT is allowed (it never reads
     o_a); an o_a speaker beside a CMT it did not learn from is refused."""

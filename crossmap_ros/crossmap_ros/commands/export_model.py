@@ -38,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--command", action="append", default=[], dest="commands",
                         help="a command that trained the model, for the card (repeatable)")
     parser.add_argument("--commit", help="git commit the training ran at (default: the current HEAD)")
+    parser.add_argument("--provenance-from", type=Path, metavar="METRICS_JSON",
+                        help="re-export already exported weights (e.g. the shipped model): keep the training "
+                             "commands, commit and runs of this earlier card's metrics.json, re-measure the rest")
     parser.add_argument("--beam", type=int, default=3, help="speaker beam size for the card's metrics")
     parser.add_argument("--device", default="cpu")
     parser.set_defaults(func=run)
@@ -50,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("export-model needs --world and --out (or --step-graph)")
     from crossmap_ros.model.export import export_pair
     from crossmap_ros.outputs import atomic_dir, check_output_dir
-    from crossmap_ros.train.model_card import measure, provenance, render_card
+    from crossmap_ros.train.model_card import carry_training_provenance, measure, provenance, render_card
 
     speaker = args.speaker or args.checkpoint / "speaker"
     check_output_dir(args.out)
@@ -59,10 +62,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"[export] exported {args.checkpoint} + {speaker} ({args.dtype}); measuring", flush=True)
         metrics = measure(tmp, args.world, args.device, args.beam, log=lambda line: print(f"[export] {line}", flush=True))
         prov = provenance(args.checkpoint, speaker, args.world, tmp, args.commands or ["(not given)"], args.commit)
+        if args.provenance_from is not None:
+            prov = carry_training_provenance(prov, args.provenance_from)
         prov["export_command"] = shlex.join([
             "crossmap", "export-model", "--checkpoint", str(args.checkpoint), "--speaker", str(speaker),
             "--world", str(args.world), "--out", str(args.out), "--dtype", args.dtype, "--beam", str(args.beam),
-            *(item for command in args.commands for item in ("--command", command))])
+            *(item for command in args.commands for item in ("--command", command)),
+            *(("--provenance-from", str(args.provenance_from)) if args.provenance_from is not None else ())])
         (tmp / "metrics.json").write_text(json.dumps({"provenance": prov, "metrics": metrics}, indent=1) + "\n")
         (tmp / "MODEL.md").write_text(render_card(prov, metrics))
     print(f"[export] wrote {args.out}: cmt/, speaker/, metrics.json, MODEL.md")

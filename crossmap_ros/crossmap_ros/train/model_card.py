@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from crossmap_ros.eval.speaker_quality import speaker_text_report
+from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.compact import minilm_word_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
@@ -50,8 +51,12 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
 
     world = World.load(world_dir)
     scorer = NavigatorScorer(world, model_dir / "cmt", device)
+    lexicon = scorer.lexicon
     out: dict[str, Any] = {"navigator": {}, "robustness": {}, "speaker": {},
-                           "precision": scorer.precision.to_dict()}
+                           "precision": scorer.precision.to_dict(),
+                           "reading": {"lexicon_words": len(lexicon.words), "lexicon_phrases": len(lexicon.phrases),
+                                       "knowledge": lexicon.knowledge_note} if lexicon is not None else
+                           {"knowledge": "as heard (no lexicon.json)"}}
     for split in VAL_SPLITS:
         out["navigator"][split] = scorer.score(world.split(split))
         note(f"navigator {split}: SR {out['navigator'][split]['SR']:.3f}")
@@ -126,8 +131,25 @@ def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Pat
         "speaker_run": {"dir": str(speaker_run), "results": _run_results(speaker_run)},
         "machine": {"cpu": cpu_model_and_flags()[0], "cores": os.cpu_count(), "python": platform.python_version(),
                     "torch": torch.__version__, "torch_threads": torch.get_num_threads()},
-        "storage": {"files": files, "total_bytes": sum(files.values()), "minilm_word_sha256": minilm_word_digest()},
+        "storage": {"files": files, "total_bytes": sum(files.values()), "minilm_word_sha256": minilm_word_digest(),
+                    "weights_sha256": {part: weights_digest(model_dir / part) for part in ("cmt", "speaker")}},
     }
+
+
+TRAINING_PROVENANCE = ("commands", "commit", "cmt_run", "speaker_run")
+"""What a re-export of already exported weights keeps from the earlier card: how they were trained."""
+
+
+def carry_training_provenance(prov: dict[str, Any], earlier_card: Path) -> dict[str, Any]:
+    """`prov` of a re-export with the training part of `earlier_card` (its metrics.json), so
+    re-measuring a shipped model keeps the commands, commit and training runs that made it."""
+    earlier = _read_json(earlier_card).get("provenance")
+    if not earlier or any(key not in earlier for key in TRAINING_PROVENANCE):
+        raise ValueError(f"{earlier_card}: not a model card's metrics.json (needs provenance with "
+                         f"{', '.join(TRAINING_PROVENANCE)})")
+    return {**prov, **{key: earlier[key] for key in TRAINING_PROVENANCE},
+            "reexport_of": {"card": str(earlier_card), "exported_utc": earlier.get("exported_utc"),
+                            "export_commit": earlier.get("export_commit")}}
 
 
 def _table(rows: dict[str, dict[str, Any]], columns: tuple[str, ...]) -> list[str]:
@@ -145,6 +167,13 @@ def _precision(record: dict[str, Any]) -> str:
         return f"{resolved['used']} ({resolved['reason']})"
     asked = record.get("train_config", {}).get("precision")
     return f"{asked} (as configured; resolved precision not recorded)" if asked else "not recorded"
+
+
+def _reading(reading: dict[str, Any]) -> str:
+    if "lexicon_words" not in reading:
+        return reading.get("knowledge", "not recorded")
+    return (f"{reading['lexicon_words']}-word lexicon with {reading['lexicon_phrases']} training bigrams "
+            f"(model/lexicon.py), {reading['knowledge']}")
 
 
 def _seconds(results: dict[str, Any]) -> str:
@@ -177,7 +206,14 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
              f"{prov['machine']['torch_threads']} thread(s)",
              f"- precision: training {_precision(prov['cmt_run']['run'])}; the metrics below "
              f"{_precision(metrics)}",
-             f"- storage: {prov['storage']['total_bytes'] / 1e6:.2f} MB in {len(prov['storage']['files'])} files", "",
+             f"- storage: {prov['storage']['total_bytes'] / 1e6:.2f} MB in {len(prov['storage']['files'])} files "
+             f"({', '.join(prov['storage']['files'])})",
+             *([f"- weights sha256: cmt `{digests['cmt'][:16]}...`, speaker `{digests['speaker'][:16]}...`"]
+               if (digests := prov["storage"].get("weights_sha256")) else []),
+             f"- reading instructions: {_reading(metrics.get('reading', {}))}",
+             *([f"- re-exported from the weights of the card exported {again['exported_utc']} UTC at "
+                f"`{again['export_commit']}`: training provenance carried over, every metric re-measured"]
+               if (again := prov.get("reexport_of")) else []), "",
              "## Navigator (full splits, greedy, reference R2R metrics, the exported weights)", ""]
     lines += _table(metrics["navigator"], NAV_COLUMNS)
     source = cmt_results.get("splits", {})
