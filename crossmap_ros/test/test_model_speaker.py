@@ -83,3 +83,17 @@ def test_decode_terminates_with_sep_untrained(data) -> None:
         assert ids.shape == (2, 10)
         assert ((ids == 102).sum(1) == 1).all()
         assert not (ids[:, 1:] == 101).any()
+
+
+def test_training_dropout_hits_path_and_word_tokens_once(data) -> None:
+    """The path tokens went through dropout twice (a zero share of 1 - (1 - p)^2 = 0.75 at p 0.5)."""
+    o_a, path_mask, ids, mask = data
+    speaker = CrossMapSpeaker(SpeakerConfig(action_dim=16, hidden=256, heads=4, ff_dim=64, dropout=0.5,
+                                            max_actions=6, word_dim=16, pretrained_words=False)).train()
+    seen = {}
+    speaker.blocks[0].register_forward_pre_hook(lambda _m, args: seen.setdefault("x", args[0].detach()))
+    torch.manual_seed(0)
+    speaker(o_a, path_mask, ids, mask)
+    path_part, word_part = seen["x"][:, :o_a.shape[1]], seen["x"][:, o_a.shape[1]:]
+    for part in (path_part, word_part):
+        assert abs((part == 0).float().mean().item() - 0.5) < 0.05

@@ -71,7 +71,7 @@ class CrossMapSpeaker(nn.Module):
             raise ValueError("every path needs at least one valid step")
         seg = self.segment.weight
         path = self.path_in(o_a) + self.path_pos(torch.arange(p, device=o_a.device)) + seg[0]
-        x = self.drop(torch.cat([self.drop(path), self.words(input_ids) + seg[1]], dim=1))
+        x = self.drop(torch.cat([path, self.words(input_ids) + seg[1]], dim=1))  # one dropout for both parts
         mask = self._attention_mask(path_mask, attention_mask, mode)
         for block in self.blocks:
             x, _ = block(x, mask=mask)
