@@ -38,3 +38,13 @@ def test_tokenizer_applies_the_same_rule() -> None:
     for text in ("\u200b\u200b", "\x01\x02\u200d"):
         with pytest.raises(ValueError, match="instruction 0 is empty once control and zero-width characters are removed"):
             tok.encode(text)
+
+
+def test_decoded_instructions_read_as_a_person_writes_them() -> None:
+    from crossmap_ros.model.instruction_text import readable_instruction
+
+    decoded = "make a u - turn and go into the entryway. go into the porch. don ' t stop at the walk - in closet"
+    assert readable_instruction(decoded) == ("Make a u-turn and go into the entryway. Go into the porch. "
+                                            "Don't stop at the walk-in closet")
+    assert readable_instruction("turn left ! stop  here?  wait") == "Turn left ! Stop here? Wait"
+    assert readable_instruction("a - b") == "A-b" and readable_instruction("") == ""

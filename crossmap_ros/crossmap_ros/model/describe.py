@@ -24,6 +24,7 @@ import torch
 from ..world.geometry import EDGE_ANGLE_DIM, candidate_angle_features_batch, view_indices
 from .checkpoint import CheckpointError, load_model, load_trainer_state, weights_digest
 from .cmt import CrossMapTransformer
+from .instruction_text import readable_instruction
 from .language import InstructionTokenizer
 from .policy_loader import load_policy
 from .speaker import CrossMapSpeaker
@@ -120,8 +121,9 @@ class PathDescriber:
             x[i, :len(tokens)] = torch.from_numpy(tokens)
             mask[i, :len(tokens)] = True
         feats = self.cmt.action_features(x, mask) if self.cmt is not None else x
-        return self.speaker.generate(feats, mask, self.tokenizer, beam_size, None, self.length_penalty,
-                                     self.no_repeat_ngram)
+        texts = self.speaker.generate(feats, mask, self.tokenizer, beam_size, None, self.length_penalty,
+                                      self.no_repeat_ngram)
+        return [readable_instruction(text) for text in texts]
 
     def describe_episodes(self, world: Any, episodes: Sequence[Any], beam_size: int = 3,
                           batch: int = 32) -> list[str]:

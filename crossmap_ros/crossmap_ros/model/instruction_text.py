@@ -11,6 +11,7 @@ space.
 
 from __future__ import annotations
 
+import re
 import unicodedata
 
 
@@ -26,3 +27,14 @@ def clean_instruction(text: str) -> str:
     if not isinstance(text, str):
         raise TypeError(f"an instruction is text, got {type(text).__name__}")
     return " ".join("".join(_clean_char(c) for c in text).split())
+
+
+_SPACED_JOINERS = re.compile(r"(?<=\w) ([-']) (?=\w)")
+_SENTENCE_START = re.compile(r"(^|[.!?]\s+)([a-z])")
+
+
+def readable_instruction(text: str) -> str:
+    """A decoded instruction as a person writes it: the uncased tokenizer's "u - turn" and
+    "don ' t" joined again ("u-turn", "don't") and every sentence started with a capital."""
+    text = _SPACED_JOINERS.sub(r"\1", " ".join(text.split()))
+    return _SENTENCE_START.sub(lambda m: m.group(1) + m.group(2).upper(), text)
