@@ -35,7 +35,8 @@ def main() -> None:
     parser.add_argument("--checkpoint", type=Path, required=True)
     parser.add_argument("--split", default="val_unseen")
     parser.add_argument("--vocabulary", choices=sorted(VOCABULARIES), default="held_out")
-    parser.add_argument("--rewrites", nargs="+", choices=REWRITES, default=list(REWRITES))
+    parser.add_argument("--rewrites", nargs="*", choices=REWRITES, default=list(REWRITES),
+                        help="rewritten copies to score (none: the original split only, e.g. real R2R)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     world = World.load(args.world)
