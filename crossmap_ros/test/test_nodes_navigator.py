@@ -111,11 +111,11 @@ def test_words_it_cannot_place_are_named_in_feedback_and_result(nodes, tiny_worl
     nodes.start("navigator", {"checkpoint": str(lexical), **topics}, namespace="/lexical")
     feedback: list = []
     with CrossMapClient("lexical_client", navigator="/lexical/navigator") as lexical_client:
-        result = lexical_client.follow("Walk downn the coridor to the kitchenette", on_feedback=feedback.append,
-                                       timeout_s=60)
-    assert result.success and list(result.unknown_words) == ["kitchenette"]
-    assert "did not understand 'kitchenette'" in result.message
-    assert feedback and all(list(f.unknown_words) == ["kitchenette"] for f in feedback)
+        result = lexical_client.follow("Walk downn the coridor to the kitchen by the zorblat",
+                                       on_feedback=feedback.append, timeout_s=60)
+    assert result.success and list(result.unknown_words) == ["by", "zorblat"]
+    assert "did not understand 'by', 'zorblat'" in result.message
+    assert feedback and all(list(f.unknown_words) == ["by", "zorblat"] for f in feedback)
 
 
 def test_topic_instruction_drives_and_publishes_the_path(at_start, client) -> None:
