@@ -80,11 +80,13 @@ def test_card_and_metrics_are_measured_on_the_exported_pair(exported) -> None:
     assert set(metrics["robustness"]) == set(REWRITES)  # misheard included
     speaker = metrics["speaker"]["val_unseen"]
     assert "rooms_on_path" in speaker["rooms"] and speaker["rooms_human"]["rooms_on_path"] > 0.9  # NaN: names none
+    assert speaker["walkable_human"]["first_move_agrees"] == 1.0 and speaker["walkable_human"]["complete"] == 1.0
+    assert 0.0 <= speaker["walkable"]["first_move_agrees"] <= 1.0
     assert metrics["stale_check"]["count"] == min(200, original["count"])
     assert prov["world"]["seed"] == KW["seed"] and prov["commands"] == ["crossmap train --config tiny (test)"]
     card = (out / "MODEL.md").read_text()
     for needle in ("crossmap train --config tiny (test)", "## Navigator", "val_unseen", "rooms on path",
-                   "followability", "Stale check", "crossmap export-model --checkpoint"):
+                   "followability", "Stale check", "crossmap export-model --checkpoint", "first move agrees"):
         assert needle in card, needle
 
 

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from crossmap_ros.eval.speaker_quality import speaker_text_report
+from crossmap_ros.eval.walkable import walkable_report
 from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.compact import minilm_word_digest
 from crossmap_ros.model.describe import PathDescriber
@@ -75,6 +76,8 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
         episodes = world.split(split)
         texts = describer.describe_episodes(world, episodes, beam)
         report = speaker_text_report(episodes, texts, rooms)
+        report["walkable"] = walkable_report(world, episodes, texts)
+        report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes])
         labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
                    for ep, text in zip(episodes, texts)]
         report["followability"] = scorer.score(labeled)
@@ -247,6 +250,15 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
                      f"{rooms_h.get('rooms_on_path', float('nan')):.3f} | {r['identical']['identical_fraction']:.3f} | "
                      f"{r['identical_human']['identical_fraction']:.3f} | {r['followability']['SR']:.3f} | "
                      f"{r['followability']['SPL']:.3f} |")
+    if all("walkable" in r for r in speaker.values()):
+        lines += ["", "Walkable (eval/walkable.py): the first direction named agrees with the first edge; no "
+                  "direction named; the text ends as a sentence ends.", "",
+                  "| | first move agrees (speaker) | (human) | no direction named (speaker) | complete (speaker) "
+                  "| (human) |", "|---|---|---|---|---|---|"]
+        for split, r in speaker.items():
+            mine, human = r["walkable"], r["walkable_human"]
+            lines.append(f"| {split} | {mine['first_move_agrees']:.3f} | {human['first_move_agrees']:.3f} | "
+                         f"{mine['first_move_unnamed']:.3f} | {mine['complete']:.3f} | {human['complete']:.3f} |")
     lines += ["", "Examples (val_unseen):", ""]
     for example in speaker["val_unseen"]["examples"]:
         lines += [f"- path {example['path_id']}: human \"{example['human']}\"; speaker \"{example['speaker']}\""]

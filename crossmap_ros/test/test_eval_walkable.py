@@ -1,0 +1,55 @@
+"""eval/walkable.py: a description's first move against its path, and whether it ends as a sentence."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from crossmap_ros.eval.walkable import is_complete, path_first_move, text_first_move, walkable_report
+
+
+class _Graph:
+    """Nodes on a plane; relative() gives the R2R heading (clockwise from north) like NavGraph."""
+
+    def __init__(self, positions: dict[str, tuple[float, float]]) -> None:
+        self.positions = positions
+
+    def relative(self, a: str, b: str) -> tuple[float, float, float]:
+        (xa, ya), (xb, yb) = self.positions[a], self.positions[b]
+        return math.atan2(xb - xa, yb - ya), 0.0, math.hypot(xb - xa, yb - ya)
+
+
+GRAPH = _Graph({"o": (0, 0), "n": (0, 1), "e": (1, 0), "w": (-1, 0), "s": (0, -1), "ne": (1, 1.2)})
+
+
+@pytest.mark.parametrize("target, heading, expected", [
+    ("n", 0.0, "straight"), ("e", 0.0, "right"), ("w", 0.0, "left"), ("s", 0.0, "around"),
+    ("ne", 0.0, "right"),  # 40 degrees: a slight right is a right
+    ("n", math.pi / 2, "left"),  # facing east, north is to the left
+])
+def test_the_first_edge_is_classed_as_the_generator_names_turns(target, heading, expected) -> None:
+    assert path_first_move(GRAPH, ["o", target], heading) == expected
+    assert path_first_move(GRAPH, ["o"], 0.0) is None
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("Turn left, then step into the foyer.", "left"), ("Make a u-turn and go into the entryway.", "around"),
+    ("make a u - turn", "around"), ("Turn back and exit.", "around"), ("Walk straight ahead.", "straight"),
+    ("Go into the den, then turn right.", "right"), ("Go into the den.", None),
+])
+def test_the_first_direction_a_text_names(text, expected) -> None:
+    assert text_first_move(text) == expected
+
+
+def test_the_report_counts_agreement_unnamed_and_complete_texts() -> None:
+    world = SimpleNamespace(graphs={"s": GRAPH})
+    episodes = [SimpleNamespace(scan="s", path=["o", target], heading=0.0) for target in ("w", "e", "n", "s")]
+    texts = ["Turn left and stop.", "Make a u-turn and go into the entryway.", "Go into the den",
+             "Turn around. Stop next to"]
+    report = walkable_report(world, episodes, texts)
+    assert report == {"first_move_agrees": 0.5, "first_move_unnamed": 0.25, "complete": 0.5, "count": 4}
+    assert is_complete("Stop by the bench!") and not is_complete("stop next to")
+    with pytest.raises(ValueError, match="4 episodes but 3 texts"):
+        walkable_report(world, episodes, texts[:3])
