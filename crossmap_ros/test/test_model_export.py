@@ -116,6 +116,9 @@ def test_a_reexport_keeps_the_training_provenance_and_remeasures(exported, tmp_p
     assert after["provenance"]["storage"]["weights_sha256"] == before["provenance"]["storage"]["weights_sha256"]
     assert after["metrics"]["navigator"]["val_unseen"]["SR"] == before["metrics"]["navigator"]["val_unseen"]["SR"]
     assert "re-exported from the weights of the card exported" in (again / "MODEL.md").read_text()
+    origin = load_trainer_state(out / "speaker")["exported_from"]
+    assert load_trainer_state(again / "speaker")["exported_from"] == origin  # still the training runs
+    assert origin["speaker"] == str(exported["speaker"].resolve())
     assert main(["export-model", "--checkpoint", str(out / "cmt"), "--speaker", str(out / "speaker"),
                  "--world", str(exported["world"]), "--out", str(tmp_path / "bad"),
                  "--provenance-from", str(out / "cmt" / "config.json")]) != 0

@@ -74,9 +74,10 @@ def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float
     cmt_out = write_compact(Path(out) / "cmt", cmt, load_trainer_state(cmt_dir), dtype)
     if (Path(cmt_dir) / LEXICON_FILE).is_file():  # the words the robot reads misheard ones as
         shutil.copyfile(Path(cmt_dir) / LEXICON_FILE, cmt_out / LEXICON_FILE)
-    speaker_state.update({"cmt": "../cmt", "cmt_sha256": weights_digest(cmt_out),
-                          "exported_from": {"cmt": str(Path(cmt_dir).resolve()),
-                                            "speaker": str(Path(speaker_dir).resolve())}})
+    # A re-export of exported weights keeps where they first came from (the training runs).
+    origin = speaker_state.get("exported_from") or {"cmt": str(Path(cmt_dir).resolve()),
+                                                    "speaker": str(Path(speaker_dir).resolve())}
+    speaker_state.update({"cmt": "../cmt", "cmt_sha256": weights_digest(cmt_out), "exported_from": origin})
     speaker_out = write_compact(Path(out) / "speaker", speaker, speaker_state, dtype)
     _check_roundtrip(cmt, cmt_out, dtype)
     _check_roundtrip(speaker, speaker_out, dtype)
