@@ -3,7 +3,8 @@
   ros2 launch crossmap_ros crossmap.launch.py world:=/path/to/world [checkpoint:=/path/to/cmt]
   ros2 launch crossmap_ros crossmap.launch.py world:=... namespace:=robot1 rviz:=true
 
-The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
+The paths, and RViz 2 with rviz:=true, are checked before any node starts: a wrong path or a
+missing rviz2 fails the whole launch with its reason, and no node is left running.
 Only the node arguments given are passed on (after params_file), so an empty one leaves the value
 of params_file, else the node's declared default.
 Any node that exits ends the launch (exit code 1 when it failed), so the stack never runs half-started.
@@ -19,7 +20,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from crossmap_ros.nodes import names
-from crossmap_ros.nodes.launching import launch_problems
+from crossmap_ros.nodes.launching import launch_flag, launch_problems
 
 SHARE = Path(get_package_share_directory("crossmap_ros"))
 ARGUMENTS = {
@@ -48,7 +49,7 @@ def _end_launch(event: ProcessExited, _context: LaunchContext) -> list[Shutdown]
 
 def _nodes(context: LaunchContext) -> list[Node]:
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-    problems = launch_problems(value["world"], value["checkpoint"])
+    problems = launch_problems(value["world"], value["checkpoint"], value["rviz"])
     if problems:
         raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
     # Only what was given: an empty argument leaves the node's declared default (the one source of defaults).
@@ -61,7 +62,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
         for executable, name in (("map_server", names.MAP_SERVER), ("navigator", names.NAVIGATOR),
                                  ("speaker", names.SPEAKER))
     ]
-    if value["rviz"].lower() in ("true", "1", "yes"):
+    if launch_flag("rviz", value["rviz"]):
         nodes.append(Node(package="rviz2", executable="rviz2", namespace=value["namespace"], output="screen",
                           arguments=["-d", str(SHARE / "config" / "crossmap.rviz")]))
     return nodes

@@ -108,6 +108,69 @@ def test_launch_problems(tiny_world: Path, tmp_path: Path, monkeypatch: pytest.M
     assert "is not a checkpoint directory" in problem
 
 
+def _ament_prefix_with(prefix: Path, package: str, executable: str | None) -> Path:
+    """An ament prefix holding `package` (registered in the index) and, if named, its executable."""
+    (prefix / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (prefix / "share" / "ament_index" / "resource_index" / "packages" / package).write_text("")
+    (prefix / "lib" / package).mkdir(parents=True)
+    if executable:
+        program = prefix / "lib" / package / executable
+        program.write_text("#!/bin/sh\n")
+        program.chmod(0o755)
+    return prefix
+
+
+def test_rviz_is_checked_before_any_node_starts(tiny_world: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """rviz:=true without rviz2 is a launch problem (as a wrong world is), not a failure after the
+    other nodes started (which left them running as orphans); found where launch_ros looks."""
+    from crossmap_ros.nodes.launching import executable_problem, launch_flag
+
+    cmt = write_checkpoint(tmp_path / "cmt")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(tmp_path / "empty_prefix"))
+    (tmp_path / "empty_prefix").mkdir()
+    assert launch_problems(str(tiny_world), str(cmt), "false") == []  # no RViz wanted: none needed
+    (problem,) = launch_problems(str(tiny_world), str(cmt), "true")
+    assert problem.startswith("rviz:=true needs RViz 2, but package 'rviz2' not found"), problem
+    assert "install it (ros-jazzy-rviz2) or launch without rviz:=true" in problem
+    (problem,) = launch_problems(str(tiny_world), str(cmt), "ture")
+    assert problem == "rviz:='ture' is not a boolean (true or false)"
+
+    without = _ament_prefix_with(tmp_path / "no_executable", "rviz2", None)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(without))
+    assert f"has no executable 'rviz2' in {without / 'lib' / 'rviz2'}" in executable_problem("rviz2", "rviz2")
+    installed = _ament_prefix_with(tmp_path / "installed", "rviz2", "rviz2")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([str(installed), str(without)]))
+    assert launch_problems(str(tiny_world), str(cmt), "True") == []
+    monkeypatch.delenv("AMENT_PREFIX_PATH")
+    assert "AMENT_PREFIX_PATH" in executable_problem("rviz2", "rviz2")
+    assert [launch_flag("rviz", word) for word in ("true", "1", "YES", "false", "0", "")] == [
+        True, True, True, False, False, False]
+
+
+def test_launch_with_rviz_but_no_rviz2_starts_no_node(tiny_world: Path) -> None:
+    """Only where launch_ros is installed: the launch ends with 1 and no node process was started."""
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed (PyPI has no ROS launch)")
+    from launch import LaunchDescription, LaunchService
+    from launch.actions import IncludeLaunchDescription
+    from launch.event_handlers import OnProcessStart
+    from launch.launch_description_sources import PythonLaunchDescriptionSource
+
+    from crossmap_ros.nodes.launching import executable_problem
+
+    if not executable_problem("rviz2", "rviz2"):
+        pytest.skip("rviz2 is installed here")
+    launch_file = Path(__file__).resolve().parents[1] / "launch" / "crossmap.launch.py"
+    started: list[object] = []
+    service = LaunchService()
+    service.context.register_event_handler(OnProcessStart(on_start=lambda event, _context: started.append(event)))
+    service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
+        PythonLaunchDescriptionSource(str(launch_file)),
+        launch_arguments={"world": str(tiny_world), "rviz": "true"}.items())]))
+    assert service.run() == 1
+    assert started == []
+
+
 def test_launch_with_a_missing_world_fails_before_any_node_starts() -> None:
     """Only where launch_ros is installed (a ROS install; PyPI has no launch)."""
     pytest.importorskip("launch_ros", reason="launch_ros is not installed (PyPI has no ROS launch)")

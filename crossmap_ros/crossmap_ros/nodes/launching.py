@@ -10,6 +10,7 @@ discovery.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -51,11 +52,43 @@ def write_overrides(path: str | Path, params: Mapping[str, ParamValue]) -> Path:
     return path
 
 
-def launch_problems(world: str, checkpoint: str) -> list[str]:
-    """Why a launch with this world and CMT checkpoint cannot work (empty when it can).
+TRUE_WORDS = ("true", "1", "yes", "on")
+FALSE_WORDS = ("false", "0", "no", "off", "")
 
-    Checked before any node starts, so a wrong path fails the whole launch with its reason
-    instead of leaving some nodes running. An empty checkpoint means the shipped model.
+
+def launch_flag(name: str, value: str) -> bool:
+    """A launch argument read as a boolean; ValueError naming it for a value that is neither."""
+    word = value.strip().lower()
+    if word in TRUE_WORDS:
+        return True
+    if word in FALSE_WORDS:
+        return False
+    raise ValueError(f"{name}:={value!r} is not a boolean (true or false)")
+
+
+def executable_problem(package: str, executable: str) -> str:
+    """Why `ros2 launch` could not start `executable` of `package` ("" when it can).
+
+    Found the way launch_ros's ExecutableInPackage finds it (the package's prefix in the ament
+    index, then lib/<package>/), so a missing package is known before any node starts.
+    """
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = get_package_prefix(package)
+    except (PackageNotFoundError, OSError) as missing:  # OSError: AMENT_PREFIX_PATH unset
+        return f"package {package!r} not found ({missing})"
+    libexec = Path(prefix) / "lib" / package
+    if shutil.which(executable, path=str(libexec)) is None:
+        return f"package {package!r} at {prefix} has no executable {executable!r} in {libexec}"
+    return ""
+
+
+def launch_problems(world: str, checkpoint: str, rviz: str = "false") -> list[str]:
+    """Why a launch with this world, CMT checkpoint and rviz argument cannot work (empty when it can).
+
+    Checked before any node starts, so a wrong path or a missing RViz fails the whole launch with
+    its reason instead of leaving some nodes running. An empty checkpoint means the shipped model.
     """
     from crossmap_ros.model.shipped import ShippedModelMissing, shipped_model_dir
 
@@ -71,6 +104,15 @@ def launch_problems(world: str, checkpoint: str) -> list[str]:
             problems.append(f"checkpoint:=DIR is required: {missing}")
     elif not (Path(checkpoint).expanduser() / "config.json").is_file():
         problems.append(f"checkpoint {checkpoint!r} is not a checkpoint directory (no config.json)")
+    try:
+        wants_rviz = launch_flag("rviz", rviz)
+    except ValueError as error:
+        problems.append(str(error))
+    else:
+        missing = executable_problem("rviz2", "rviz2") if wants_rviz else ""
+        if missing:
+            problems.append(f"rviz:=true needs RViz 2, but {missing}: install it (ros-jazzy-rviz2) "
+                            "or launch without rviz:=true")
     return problems
 
 
