@@ -212,9 +212,25 @@ def test_checkpoint_missing_or_mismatching(nodes, tiny_world, checkpoints, tmp_p
         process.stop()
 
 
+def _navigator_status(client):
+    """The navigator's latest diagnostics status (None before the first)."""
+    with client._lock:
+        return next((s for s in reversed(client.diagnostics) if s.hardware_id == client._navigator_name), None)
+
+
+def _status_is(client, level: int, text: str) -> bool:
+    status = _navigator_status(client)
+    return status is not None and status.level == level and text in status.message
+
+
 def test_map_server_down_then_back(nodes, tiny_world, at_start, client) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
     at_start["map"].stop()
     assert client.wait_for(lambda: client.navigator_value("map_server") == "not available", timeout_s=30)
+    # Diagnostics say so (they said OK "idle" while no goal could run).
+    assert client.wait_for(lambda: _status_is(client, DiagnosticStatus.ERROR, "map server not available: no server on"),
+                           timeout_s=10), _navigator_status(client)
     result = client.follow("walk", max_steps=2)
     assert result.reason == Result.REASON_ERROR and "map server not available" in result.message
     assert at_start["nav"].running
@@ -230,3 +246,52 @@ def test_map_server_down_then_back(nodes, tiny_world, at_start, client) -> None:
             break
         assert "did not answer" in result.message, result.message
     assert result.reason == Result.REASON_STEP_LIMIT and result.path[0] == "a", result.message
+    assert client.wait_for(lambda: _status_is(client, DiagnosticStatus.OK, "idle"), timeout_s=10), \
+        _navigator_status(client)
+
+
+def test_diagnostics_warn_while_the_map_server_does_not_answer(nodes, checkpoints) -> None:
+    """A map server that is in the graph but never takes a call (its node is not spun): WARN, with
+    the reason, while the service itself shows as available."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from crossmap_interfaces.srv import GetAdjacentEdges
+    from crossmap_ros.nodes.client import CrossMapClient
+    from crossmap_ros.nodes.common import SERVICE_QOS
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    mute = rclpy.create_node("topo_map_server", namespace="/mute", context=context)
+    mute.create_service(GetAdjacentEdges, "~/get_adjacent_edges", lambda _request, response: response,
+                        qos_profile=SERVICE_QOS)
+    navigator = nodes.start("navigator", {"checkpoint": str(checkpoints["walk"])}, namespace="/mute")
+    try:
+        with CrossMapClient("mute_client", namespace="/mute") as watcher:
+            expected = "map server did not answer topo_map_server/get_adjacent_edges within 1.0 s"
+            assert watcher.wait_for(lambda: _status_is(watcher, DiagnosticStatus.WARN, expected), timeout_s=60), \
+                (_navigator_status(watcher), navigator.log_text()[-2000:])
+            assert watcher.navigator_value("map_server") == "available"
+    finally:
+        navigator.stop()
+        mute.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_a_second_navigator_of_the_same_name_is_reported(nodes, stack, checkpoints, client) -> None:
+    """Two navigators by one name (ros2 run navigator beside bringup): both say so, loudly."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    expected = "2 action servers on /navigator/follow_instruction: another navigator runs under this name"
+    second = nodes.start("navigator", {"checkpoint": str(checkpoints["walk"])})
+    try:
+        assert wait_until(lambda: expected in second.log_text(), 60), second.log_text()[-2000:]
+        assert wait_until(lambda: expected in stack["nav"].log_text(), 10), stack["nav"].log_text()[-2000:]
+        assert client.wait_for(lambda: _status_is(client, DiagnosticStatus.ERROR, expected), timeout_s=10)
+    finally:
+        second.stop()
+    # A navigator stopped cleanly leaves the graph at once (it lingered ~20 s, till its DDS lease ended).
+    assert wait_until(lambda: "/navigator/follow_instruction has one action server again" in stack["nav"].log_text(),
+                      8), stack["nav"].log_text()[-2000:]
+    assert client.wait_for(lambda: _status_is(client, DiagnosticStatus.OK, "idle"), timeout_s=10), \
+        _navigator_status(client)

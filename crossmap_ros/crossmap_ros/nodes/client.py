@@ -168,6 +168,7 @@ class CrossMapClient:
     def close(self) -> None:
         """Stop spinning and release the node and context."""
         self._executor.shutdown(timeout_sec=2.0)
+        self._follow.destroy()  # else its handle keeps the node in the DDS graph (destroy_node skips it)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
         self._spinner.join(timeout=2.0)

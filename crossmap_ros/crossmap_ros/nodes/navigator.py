@@ -73,7 +73,7 @@ from crossmap_ros.nodes.common import (
 )
 from crossmap_ros.nodes.heap import release_freed_memory
 from crossmap_ros.nodes.rviz import instruction_marker
-from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
+from crossmap_ros.nodes.text import LOG_CHARS, MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
@@ -267,6 +267,8 @@ class Navigator(Node):
         self._live_goals = 0  # accepted (or being accepted) and not yet ended, at most MAX_LIVE_GOALS
         self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
         self._refresh_s = -math.inf
+        self._map_problem = ""  # why the map source's last edges call failed ("" once one is answered)
+        self._action_servers = 1  # servers of our action in the graph (more: another navigator by our name)
         # No goal is active at start: the latched value replaces whatever a navigator killed
         # mid-run left in the map server, so teleoperation works again at once.
         self._active_goal_pub.publish(String(data=""))
@@ -563,11 +565,15 @@ class Navigator(Node):
         while not done.wait(_POLL_S):
             if self._closing or time.monotonic() > deadline:
                 self._edges.remove_pending_request(future)
+                if not self._closing:
+                    self._map_problem = f"map server did not answer {name} within {self._service_timeout:.1f} s"
                 raise _RunEnded(Result.REASON_ERROR, "navigator shutting down" if self._closing else
                                 f"map server did not answer {name} within {self._service_timeout:.1f} s")
         response = future.result()
         if not response.success:
+            self._map_problem = f"map server: {cut(response.message, LOG_CHARS)}"
             raise _RunEnded(Result.REASON_ERROR, f"map server: {cut(response.message)}")
+        self._map_problem = ""
         edges = list(response.edges)
         longest = max([len(response.node_id), *(len(e.target_id) for e in edges)])
         if longest > MAX_ID_CHARS or not response.node_id:
@@ -633,7 +639,28 @@ class Navigator(Node):
 
     def _on_timer(self) -> None:
         self._refresh_map_view()
+        self._watch_action_servers()
         self._publish_diagnostics()
+
+    def _watch_action_servers(self) -> None:
+        """Say loudly when another node serves this navigator's action (two navigators by one name,
+        e.g. `ros2 run ... navigator` beside a launch or bringup that has its own): goals would go
+        to either. Not refused at start: a navigator restarted after a crash still sees the dead
+        one's server until its DDS lease ends, and a respawned robot must come up."""
+        servers = self.count_services(f"{names.private(names.FOLLOW_INSTRUCTION)}/_action/send_goal")
+        previous, self._action_servers = self._action_servers, servers
+        if servers > 1 and servers != previous:
+            self.get_logger().error(self._duplicate_message())
+        elif servers <= 1 < previous:
+            self.get_logger().info(f"{self._action_name()} has one action server again (this navigator)")
+
+    def _action_name(self) -> str:
+        return self.resolve_topic_name(names.private(names.FOLLOW_INSTRUCTION), only_expand=True)
+
+    def _duplicate_message(self) -> str:
+        return (f"{self._action_servers} action servers on {self._action_name()}: another navigator runs "
+                "under this name and goals go to either; stop one, or start it in another namespace "
+                "(-r __ns:=/robot2). (A killed one stays in the graph until its DDS lease ends.)")
 
     def _refresh_map_view(self) -> None:
         """While idle, ask the map server where the robot is (at most once a _REFRESH_S, one call at
@@ -646,6 +673,7 @@ class Navigator(Node):
             previous, self._refresh_s = self._refresh, now
         if previous is not None and not previous.done():  # unanswered for a whole period: give up on it
             self._edges.remove_pending_request(previous)
+            self._map_problem = f"map server did not answer {self._edges.srv_name} within {_REFRESH_S:.1f} s"
         if self._edges.service_is_ready():
             future = self._edges.call_async(GetAdjacentEdges.Request(node_id=""))
             with self._lock:
@@ -658,7 +686,10 @@ class Navigator(Node):
         response = future.result()
         ids = [response.node_id, *(e.target_id for e in response.edges)]
         if not response.success or not response.node_id or max(len(i) for i in ids) > MAX_ID_CHARS:
+            self._map_problem = (f"map server: {cut(response.message, LOG_CHARS)}" if not response.success else
+                                 "map server answered an empty or overlong node id")
             return
+        self._map_problem = ""
         with self._lock:
             if self._active is None and self._pending is None:  # a run's own answers are newer
                 self._panos.learn(response.node_id, ids[1:])
@@ -666,8 +697,15 @@ class Navigator(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             active, panos = self._active, self._panos
+        map_ready = self._edges.service_is_ready()
         if self._policy is None:
             level, message = DiagnosticStatus.ERROR, self._policy_error
+        elif self._action_servers > 1:
+            level, message = DiagnosticStatus.ERROR, self._duplicate_message()
+        elif not map_ready:  # no goal can run: each would end "map server not available"
+            level, message = DiagnosticStatus.ERROR, f"map server not available: no server on {self._edges.srv_name}"
+        elif self._map_problem:
+            level, message = DiagnosticStatus.WARN, self._map_problem
         elif panos.rejection and panos.count == 0:
             level, message = DiagnosticStatus.WARN, panos.rejection
         elif active is not None:
@@ -679,8 +717,8 @@ class Navigator(Node):
             "instruction": for_log(active.instruction) if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
             "robot_node": panos.latest_node, "map_robot_node": panos.map_node, "last_outcome": self._last_outcome,
-            "map_server": "available" if self._edges.service_is_ready() else "not available",
-            "last_panorama_rejection": panos.rejection,
+            "map_server": "available" if map_ready else "not available",
+            "last_panorama_rejection": panos.rejection, "action_servers": str(self._action_servers),
         }
         status = DiagnosticStatus(level=level, name="crossmap: navigator", message=message,
                                   hardware_id=self.get_fully_qualified_name(),
@@ -706,6 +744,13 @@ class Navigator(Node):
             active = self._active
         if active is not None:
             self._finish(active, Result.REASON_ERROR, "navigator shutting down")
+
+    def destroy_node(self) -> None:
+        """Destroy the action server first: rclpy's destroy_node leaves waitables alone, and the
+        server's handle keeps the node alive in the DDS graph (a stopped navigator then still showed
+        as a second server of its action until its lease ended, about 20 s)."""
+        self._action.destroy()
+        super().destroy_node()
 
 
 _REASONS = {Result.REASON_STOPPED: "stopped", Result.REASON_STEP_LIMIT: "step limit",
