@@ -50,6 +50,8 @@ if ! step_done deps "$deps_hash"; then
 import rclpy, torch
 assert rclpy.__file__ and torch.__version__.startswith("2.13"), torch.__version__
 PY
+  # Every installed package's requirements hold (e.g. colcon-core's setuptools < 80 beside torch's >= 77.0.3).
+  "$VENV/bin/python" -m pip check >&2 || { log "pip check found the conflicts above"; exit 1; }
   mark_done deps "$deps_hash"
 fi
 

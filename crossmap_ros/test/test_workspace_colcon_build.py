@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -19,15 +18,20 @@ BASE_PATHS = [str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_
 
 
 def _colcon(verb: str, workspace: Path, *args: str) -> subprocess.CompletedProcess:
-    """colcon from the venv (scripts/setup.sh), from PATH (a ROS install) or as this Python's module;
-    the venv's prefix goes first on the prefix paths, after which a sourced /opt/ros/jazzy resolves."""
-    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
-    if colcon is None and importlib.util.find_spec("colcon_core") is None:
-        pytest.fail("colcon is not installed; run scripts/setup.sh (or install colcon on a ROS install)")
+    """`python -m colcon` on this interpreter, as the README builds; the venv's prefix goes first on
+    the prefix paths, after which a sourced /opt/ros/jazzy resolves.
+
+    Never a `colcon` found on PATH: that one runs on whatever Python its shebang names (the system's
+    /usr/bin/python3 on a ROS install), and colcon writes the package's console scripts for the
+    Python it runs on, so they could not import this venv's packages (torch, networkx).
+    """
+    if importlib.util.find_spec("colcon_core") is None:
+        pytest.fail(f"colcon is not importable from {sys.executable}; run scripts/setup.sh (or, on a ROS "
+                    "install, use a venv made with --system-site-packages, as the README says)")
     env = dict(os.environ, **{name: os.pathsep.join(filter(None, [sys.prefix, os.environ.get(name)]))
                               for name in ("CMAKE_PREFIX_PATH", "AMENT_PREFIX_PATH")})
-    command = [*([colcon] if colcon else [sys.executable, "-m", "colcon"]), verb, "--base-paths", *BASE_PATHS, "--build-base", str(workspace / "build"),
-               "--install-base", str(workspace / "install"), *args]
+    command = [sys.executable, "-m", "colcon", verb, "--base-paths", *BASE_PATHS,
+               "--build-base", str(workspace / "build"), "--install-base", str(workspace / "install"), *args]
     return subprocess.run(command, cwd=workspace, env=env, capture_output=True, text=True, timeout=600)
 
 
@@ -87,3 +91,13 @@ def test_installed_console_script_runs_from_the_install_tree(colcon_install: Pat
                             text=True, cwd="/", timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("crossmap "), result.stdout
+
+
+def test_installed_console_scripts_run_on_this_python(colcon_install: Path) -> None:
+    """The scripts `ros2 run` starts name the interpreter colcon ran on (this venv's), the one that
+    can import torch: a plain `colcon` on the system Python would name /usr/bin/python3 instead."""
+    lib_dir = colcon_install / "crossmap_ros" / "lib" / "crossmap_ros"
+    this_python = os.path.normpath(sys.executable)  # not resolved: a venv's python links to the system's
+    for name in NODE_EXECUTABLES:
+        shebang = (lib_dir / name).read_text().splitlines()[0]
+        assert shebang.startswith("#!") and os.path.normpath(shebang[2:].strip()) == this_python, f"{name}: {shebang}"
