@@ -63,3 +63,32 @@ def test_an_instruction_of_invisible_characters_has_no_words(tok: InstructionTok
 def test_invisible_characters_beside_words_are_accepted(tok: InstructionTokenizer) -> None:
     ids = tok.subwords("go to the kitchen \u3164\u0300")
     assert tok.decode(ids) == "go to the kitchen" and ids[-1] == tok._tok.unk_token_id
+
+
+def test_a_long_instruction_logs_no_transformers_length_warning() -> None:
+    """A 100 kB instruction: truncated to the model's width as before, and no transformers warning
+    that its ids exceed MiniLM's 512 positions (the MiniLM encoder never runs). A fresh process:
+    transformers says it once per tokenizer, and this one may have said it already."""
+    import subprocess
+    import sys
+
+    code = (
+        "from crossmap_ros.model.language import InstructionTokenizer\n"
+        "tok = InstructionTokenizer(64)\n"
+        "text = 'walk past the sofa and stop at the kitchen table ' * 2100\n"
+        "assert len(text) >= 100_000\n"
+        "print(len(tok.subwords(text)), tok.encode(text).truncated, tok.encode(text).num_tokens)\n"
+    )
+    result = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["21000", "[True]", "[64]"], result.stdout
+    assert "Token indices sequence length" not in result.stderr, result.stderr
+    assert "maximum sequence length" not in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize("text", ["Walk out of the BATHROOM, and wait on the stairs!", "café naïve Zürich 東京",
+                                  "go to the kitchen \u3164\u0300", "turn\tleft\n\nthen   right... (ok?)"])
+def test_subwords_are_the_tokenizers_own_ids(tok: InstructionTokenizer, text: str) -> None:
+    from crossmap_ros.model.instruction_text import clean_instruction
+
+    assert tok.subwords(text) == tok._tok.encode(clean_instruction(text), add_special_tokens=False)

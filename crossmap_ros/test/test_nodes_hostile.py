@@ -158,6 +158,9 @@ def test_a_megabyte_instruction_is_cut_in_the_log(at_start, client) -> None:
     log = at_start["nav"].log_text()
     assert "characters)" in log  # the cut is said
     assert max(len(line) for line in log.splitlines()) < 2000
+    # The model's own truncation is logged; transformers' warning about MiniLM's 512 positions
+    # (an encoder the model never runs) was misleading and is gone.
+    assert "Token indices sequence length" not in log, log[-2000:]
 
 
 def test_megabyte_ids_are_refused_and_cut_everywhere(at_start, client) -> None:

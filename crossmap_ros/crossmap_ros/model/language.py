@@ -44,6 +44,26 @@ def _load_hf_tokenizer(path: str):  # noqa: ANN202 - a transformers tokenizer
     return AutoTokenizer.from_pretrained(path, local_files_only=True)
 
 
+@functools.lru_cache(maxsize=2)
+def _load_subword_encoder(path: str):  # noqa: ANN202 - a tokenizers.Tokenizer
+    """The MiniLM tokenizer's own `tokenizers` pipeline, with its padding and truncation off.
+
+    The same ids as the transformers wrapper gives, without its warning that more than 512 ids
+    would overflow MiniLM's position table: that encoder never runs here (only its word table is
+    used), and the model's own width (`max_tokens`) is applied by `encode`, which says when it
+    truncates. A copy, because the file's settings (pad and cut to 128) live on the shared backend.
+    """
+    from tokenizers import Tokenizer
+
+    backend = getattr(_load_hf_tokenizer(path), "backend_tokenizer", None)
+    if backend is None:
+        raise RuntimeError(f"the MiniLM tokenizer in {path} has no fast (tokenizers) backend")
+    encoder = Tokenizer.from_str(backend.to_str())
+    encoder.no_padding()
+    encoder.no_truncation()
+    return encoder
+
+
 @dataclass
 class EncodedInstructions:
     """Padded token ids (B, L) long, attention mask (B, L) bool, and which rows were truncated."""
@@ -67,6 +87,7 @@ class InstructionTokenizer:
             raise ValueError(f"max_tokens must be >= 3 (CLS, one subword, SEP), got {max_tokens}")
         self.max_tokens = max_tokens
         self._tok = _load_hf_tokenizer(str(path or minilm_path()))
+        self._encoder = _load_subword_encoder(str(path or minilm_path()))
         self.cls_id: int = self._tok.cls_token_id
         self.sep_id: int = self._tok.sep_token_id
         self.pad_id: int = self._tok.pad_token_id
@@ -88,7 +109,7 @@ class InstructionTokenizer:
         if not cleaned:
             raise ValueError(f"{what} is empty once control and zero-width characters are removed: {text[:80]!r}")
         with _TOKENIZER_LOCK:
-            ids = self._tok.encode(cleaned, add_special_tokens=False)
+            ids = self._encoder.encode(cleaned, add_special_tokens=False).ids
         if all(i in self._special for i in ids):
             raise ValueError(f"{what} has no word the tokenizer can read (only "
                              f"{'[UNK]' if ids else 'marks it drops'}): {text[:80]!r}")
