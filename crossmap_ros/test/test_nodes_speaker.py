@@ -51,6 +51,7 @@ def test_describe_the_last_navigated_path(stack, client) -> None:
 @pytest.mark.parametrize(("path", "expected"), [
     (["a", "nowhere"], "no scan holds every node"),
     (["a", "d"], "is not an edge"),
+    (["b"], "the path is one node ('b'): it has no move to describe"),  # it used to invent a route
 ])
 def test_bad_paths_fail_with_a_reason(stack, client, path, expected) -> None:
     response = client.describe_path(path)

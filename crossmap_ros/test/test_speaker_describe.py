@@ -34,7 +34,9 @@ def test_describer_writes_an_instruction_for_a_valid_path(trained) -> None:
     for beam in (1, 3):
         text = describer.describe(world, "g2", ["g2_00", "g2_01", "g2_11"], beam_size=beam)
         assert isinstance(text, str) and text.strip()
-    assert describer.describe(world, "g2", ["g2_00"]).strip()  # a one-node path (just STOP)
+    # A one-node path has no move: refused, where the speaker used to invent a route for it.
+    with pytest.raises(ValueError, match=r"the path is one node \('g2_00'\): it has no move to describe"):
+        describer.describe(world, "g2", ["g2_00"])
 
 
 def test_batched_description_equals_one_path_at_a_time(trained) -> None:
@@ -76,6 +78,8 @@ def test_cli_describe(trained, capsys: pytest.CaptureFixture[str]) -> None:
     assert "step 0: g3_00 -> g3_22 is not an edge" in capsys.readouterr().err
     assert main([*base, "--path", "zz_00,g3_10"]) == 2
     assert "unknown node id 'zz_00'" in capsys.readouterr().err
+    assert main([*base, "--path", "g3_10"]) == 2
+    assert "the path is one node ('g3_10'): it has no move to describe" in capsys.readouterr().err
 
 
 def test_cli_describe_all_writes_a_followable_r2r_split(trained, tmp_path: Path,

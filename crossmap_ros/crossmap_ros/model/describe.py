@@ -135,7 +135,11 @@ class PathDescriber:
 
     def describe_on(self, graph: Any, features: Any, path: Sequence[str], beam_size: int = 3,
                     heading: float | None = None) -> str:
-        """Instruction for `path` on one NavGraph with its FeatureStore."""
+        """Instruction for `path` on one NavGraph with its FeatureStore; ValueError for a path that
+        cannot be described (one node has no move: the speaker, trained on routes, would invent one)."""
+        if len(path) == 1:
+            raise ValueError(f"the path is one node ({path[0]!r}): it has no move to describe (the robot stays "
+                             "where it is); a path to describe needs at least two nodes")
         return self.describe_tokens(path_action_tokens(graph, features, path, heading), beam_size)
 
     def describe(self, world: Any, scan: str, path: Sequence[str], beam_size: int = 3,
