@@ -295,3 +295,32 @@ def test_a_second_navigator_of_the_same_name_is_reported(nodes, stack, checkpoin
                       8), stack["nav"].log_text()[-2000:]
     assert client.wait_for(lambda: _status_is(client, DiagnosticStatus.OK, "idle"), timeout_s=10), \
         _navigator_status(client)
+
+
+def test_a_reset_during_a_run_ends_it_at_once(nodes, tiny_world, checkpoints) -> None:
+    """A reset mid-drive (back to the node the run started at, or elsewhere) ends the run with the
+    reason at once; it used to wait out the arrival timeout (10 s by default) for a panorama of
+    the waypoint that would never come."""
+    import time
+
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    nodes.start("map_server", {"world": str(tiny_world), "scan": SCAN, "start_node": "a", "speed_mps": 1.0},
+                namespace="/reset")  # 2 m edges take 2 s
+    nodes.start("navigator", {"checkpoint": str(checkpoints["walk"]), "max_steps": 6}, namespace="/reset")
+    with CrossMapClient("reset_client", namespace="/reset") as other:
+        other.wait_until_ready(timeout_s=60, speaker=False)
+        for to in ("a", "f"):
+            assert other.reset_robot("a", SCAN).success
+            feedback: list = []
+            handle = other.send_goal("walk down the corridor", on_feedback=feedback.append)
+            assert handle.accepted and wait_until(lambda: feedback, 30)
+            time.sleep(0.5)  # on its first edge
+            assert other.reset_robot(to, SCAN).success
+            reset_s = time.monotonic()
+            result = other.result(handle, timeout_s=30)
+            elapsed = time.monotonic() - reset_s
+            assert result.reason == Result.REASON_ERROR, result.message
+            assert f"the robot was reset to '{to}' during the run" in result.message, result.message
+            assert elapsed < 3.0, f"{elapsed:.1f} s after the reset (the arrival timeout is 10 s)"
+            assert list(result.path) == ["a"]  # the edge it was driving was not driven

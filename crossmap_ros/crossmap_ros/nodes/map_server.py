@@ -107,6 +107,7 @@ class MapServer(Node):
         self._announcers: frozenset[tuple[int, ...]] = frozenset()  # _goal_publishers() when it came
         self._driven = PathMsg()
         self._driven_goal = ""
+        self._placements = 0  # successful _place calls: the edges answer says it, so a run sees a reset
         ok, message = self._place(scan or next(iter(self._world.graphs)), start, r2r_heading(yaw))
         if not ok:
             raise StartupError(f"map_server: {message}")
@@ -151,6 +152,7 @@ class MapServer(Node):
         if scan_changed:
             self._map_pub.publish(self._markers())
         self._restart_driven_path("")
+        self._placements += 1
         self._publish_pose(self._graph.position(node_id), self._heading)
         self._publish_panorama()
         return True, ""
@@ -169,6 +171,7 @@ class MapServer(Node):
         response.node_id = node_id
         response.position = _point(self._graph.position(node_id))
         response.edges = [self._edge(node_id, target) for target in self._graph.neighbors(node_id)]
+        response.placements = self._placements
         return response
 
     def _on_reset(self, request: ResetRobot.Request, response: ResetRobot.Response) -> ResetRobot.Response:

@@ -126,6 +126,7 @@ class _Run:
     length: float = 0.0  # metres driven
     start_heading: float = 0.0  # robot heading at the first node [rad]
     unknown_words: tuple[str, ...] = ()  # what the model's lexicon could not place (model/lexicon.py)
+    placements: int | None = None  # the map server's placement count when the run began (a reset changes it)
 
     @property
     def cancel_requested(self) -> bool:
@@ -182,6 +183,11 @@ class _Panoramas:
 
     def newer(self, node_id: str, than: int) -> _Panorama | None:
         pano = self.by_node.get(node_id)
+        return pano if pano is not None and pano.count > than else None
+
+    def newest(self, than: int) -> _Panorama | None:
+        """The latest panorama of any node, if it is newer than number `than`."""
+        pano = self.by_node.get(self.latest_node) if self.count > than else None
         return pano if pano is not None and pano.count > than else None
 
 
@@ -479,7 +485,7 @@ class Navigator(Node):
                                       "truncated")
         # The map server says where the robot is; the panorama must be of that node (a reset or
         # an arrival may still be in flight, or a stray publisher may have sent another node's).
-        start, edges = self._adjacent_edges("")
+        start, edges = self._adjacent_edges("", run)
         pano = self._wait_panorama(run, start, 0, time.monotonic() + self._arrival_timeout,
                                    f"no valid panorama of the robot's node {start} within "
                                    f"{self._arrival_timeout:.1f} s")
@@ -496,7 +502,7 @@ class Navigator(Node):
                     return Result.REASON_STEP_LIMIT, f"model limit of {step} actions reached{notes}"
                 return Result.REASON_STOPPED, f"stopped at {pano.node_id} after {step} moves{notes}"
             edge = next(e for e in edges if e.target_id == decision.target_id)
-            pano, edges = self._drive(run, edge)
+            pano, edges = self._drive(run, edge, pano.count)
             run.path.append(edge.target_id)
             run.length += edge.distance
         return Result.REASON_STEP_LIMIT, f"step limit of {run.max_steps} reached{notes}"
@@ -509,35 +515,38 @@ class Navigator(Node):
         if self._closing:
             raise _RunEnded(Result.REASON_ERROR, "navigator shutting down")
 
-    def _drive(self, run: _Run, edge: Edge) -> tuple[_Panorama, list[Edge]]:
+    def _drive(self, run: _Run, edge: Edge, since: int) -> tuple[_Panorama, list[Edge]]:
         """Send the waypoint and wait for arrival: (panorama, edges) of the waypoint's node.
 
-        Arrival is a panorama of that node received after the waypoint, confirmed by the map
-        server's own answer that the robot is there: a panorama published by anyone else while
-        the robot still drives (or after the waypoint was rejected) is ignored.
+        Arrival is a panorama of that node, confirmed by the map server's own answer that the robot
+        is there: a panorama published by anyone else while the robot still drives (or after the
+        waypoint was rejected) is ignored. A panorama of any other node since the one of the node
+        left (number `since`) is checked with the map server too: after a reset the run ends at
+        once (_adjacent_edges), instead of waiting out the arrival timeout.
         """
         target = edge.target_id
-        with self._lock:
-            seen = self._panos.count
+        seen = since
         self._waypoint_pub.publish(self._waypoint(run, edge))
         deadline = time.monotonic() + self._arrival_timeout
         problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
                    "(waypoint rejected, or map server down)")
         while True:
-            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False)
-            node, edges = self._adjacent_edges("")
-            if node == target:
+            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False, any_node=True)
+            node, edges = self._adjacent_edges("", run)
+            if node == target and pano.node_id == target:
                 return pano, edges
-            self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
-                                      f"has the robot at {node}, not yet at the waypoint")
+            if pano.node_id == target:
+                self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
+                                          f"has the robot at {node}, not yet at the waypoint")
             seen = pano.count
 
     def _wait_panorama(self, run: _Run, node_id: str, after: int, deadline: float, problem: str,
-                       interruptible: bool = True) -> _Panorama:
-        """Wait for a panorama of `node_id` newer than number `after`; while driving
-        (not interruptible), cancel and pre-emption wait for the arrival."""
+                       interruptible: bool = True, any_node: bool = False) -> _Panorama:
+        """Wait for a panorama of `node_id` newer than number `after` (with `any_node`, or else the
+        newest of any node); while driving (not interruptible), cancel and pre-emption wait for the
+        arrival."""
         with self._lock:
-            while (pano := self._panos.newer(node_id, after)) is None:
+            while (pano := self._panos.newer(node_id, after) or (self._panos.newest(after) if any_node else None)) is None:
                 if interruptible:
                     self._check_interrupts(run)
                 if self._closing:
@@ -551,9 +560,10 @@ class Navigator(Node):
                 self._lock.wait(min(remaining, _POLL_S))
             return pano
 
-    def _adjacent_edges(self, node_id: str) -> tuple[str, list[Edge]]:
+    def _adjacent_edges(self, node_id: str, run: _Run) -> tuple[str, list[Edge]]:
         """(node, edges leaving it) from the map server, "" meaning the robot's node; _RunEnded(ERROR)
-        when the server is down or fails."""
+        when the server is down or fails, or when it has placed the robot anew since `run` began
+        (a reset: the run's path would no longer be one the robot drove)."""
         name = self._edges.srv_name
         if not self._edges.wait_for_service(timeout_sec=self._service_timeout):
             raise _RunEnded(Result.REASON_ERROR,
@@ -582,6 +592,11 @@ class Navigator(Node):
         self._robot_position = response.position
         with self._lock:
             self._panos.learn(response.node_id, [e.target_id for e in edges])
+        if run.placements is None:
+            run.placements = response.placements
+        elif response.placements != run.placements:
+            raise _RunEnded(Result.REASON_ERROR, f"the robot was reset to {for_log(response.node_id)} during the run "
+                                                 "(the map server placed it anew); send the instruction again from there")
         return response.node_id, edges
 
     # -- outputs -----------------------------------------------------------------------------------
