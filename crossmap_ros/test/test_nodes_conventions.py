@@ -148,27 +148,48 @@ def test_rviz_is_checked_before_any_node_starts(tiny_world: Path, tmp_path: Path
         True, True, True, False, False, False]
 
 
-def test_launch_with_rviz_but_no_rviz2_starts_no_node(tiny_world: Path) -> None:
-    """Only where launch_ros is installed: the launch ends with 1 and no node process was started."""
+def _processes_mentioning(text: str) -> list[int]:
+    """Pids of the processes whose command line contains `text`."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        try:
+            if entry.name.isdigit() and text in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                pids.append(int(entry.name))
+        except OSError:  # ended meanwhile, or not ours to read
+            continue
+    return pids
+
+
+def test_launch_with_rviz_but_no_rviz2_leaves_no_node_running(tiny_world: Path) -> None:
+    """Where launch_ros and the package's executables are installed (a colcon build, sourced): the
+    launch ends with 1 and no node process is left behind (they used to run on, orphaned)."""
+    import signal
+    import time
+
     pytest.importorskip("launch_ros", reason="launch_ros is not installed (PyPI has no ROS launch)")
     from launch import LaunchDescription, LaunchService
     from launch.actions import IncludeLaunchDescription
-    from launch.event_handlers import OnProcessStart
     from launch.launch_description_sources import PythonLaunchDescriptionSource
 
     from crossmap_ros.nodes.launching import executable_problem
 
     if not executable_problem("rviz2", "rviz2"):
         pytest.skip("rviz2 is installed here")
+    missing = executable_problem("crossmap_ros", "map_server")
+    if missing:
+        pytest.skip(f"the nodes are not installed where launch_ros looks ({missing}): colcon build, then source")
+    namespace = f"rviz_check_{os.getpid()}"  # names this test's node processes, if any start
     launch_file = Path(__file__).resolve().parents[1] / "launch" / "crossmap.launch.py"
-    started: list[object] = []
     service = LaunchService()
-    service.context.register_event_handler(OnProcessStart(on_start=lambda event, _context: started.append(event)))
     service.include_launch_description(LaunchDescription([IncludeLaunchDescription(
         PythonLaunchDescriptionSource(str(launch_file)),
-        launch_arguments={"world": str(tiny_world), "rviz": "true"}.items())]))
+        launch_arguments={"world": str(tiny_world), "rviz": "true", "namespace": namespace}.items())]))
     assert service.run() == 1
-    assert started == []
+    time.sleep(2.0)  # a process spawned at the end of the launch would show by now
+    orphans = _processes_mentioning(f"__ns:=/{namespace}")
+    for pid in orphans:
+        os.kill(pid, signal.SIGTERM)
+    assert orphans == [], f"node processes left running after the failed launch: {orphans}"
 
 
 def test_launch_with_a_missing_world_fails_before_any_node_starts() -> None:
