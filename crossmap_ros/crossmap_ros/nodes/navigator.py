@@ -518,35 +518,40 @@ class Navigator(Node):
     def _drive(self, run: _Run, edge: Edge, since: int) -> tuple[_Panorama, list[Edge]]:
         """Send the waypoint and wait for arrival: (panorama, edges) of the waypoint's node.
 
-        Arrival is a panorama of that node, confirmed by the map server's own answer that the robot
-        is there: a panorama published by anyone else while the robot still drives (or after the
-        waypoint was rejected) is ignored. A panorama of any other node since the one of the node
-        left (number `since`) is checked with the map server too: after a reset the run ends at
-        once (_adjacent_edges), instead of waiting out the arrival timeout.
+        Arrival is a panorama of that node received after the waypoint, confirmed by the map
+        server's own answer that the robot is there: a panorama published by anyone else while
+        the robot still drives (or after the waypoint was rejected) is ignored. Any other panorama
+        since the one of the node being left (number `since`) is checked with the map server too:
+        after a reset the run ends at once (_adjacent_edges) instead of waiting out the timeout.
         """
         target = edge.target_id
-        seen = since
+        with self._lock:
+            seen = self._panos.count
+        others = since  # number of the panorama of the node being left
         self._waypoint_pub.publish(self._waypoint(run, edge))
         deadline = time.monotonic() + self._arrival_timeout
         problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
                    "(waypoint rejected, or map server down)")
         while True:
-            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False, any_node=True)
+            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False, others_after=others)
             node, edges = self._adjacent_edges("", run)
-            if node == target and pano.node_id == target:
+            arrived = pano.node_id == target and pano.count > seen
+            if arrived and node == target:
                 return pano, edges
-            if pano.node_id == target:
+            if arrived:
                 self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
                                           f"has the robot at {node}, not yet at the waypoint")
-            seen = pano.count
+                seen = pano.count
+            others = max(others, pano.count)
 
     def _wait_panorama(self, run: _Run, node_id: str, after: int, deadline: float, problem: str,
-                       interruptible: bool = True, any_node: bool = False) -> _Panorama:
-        """Wait for a panorama of `node_id` newer than number `after` (with `any_node`, or else the
-        newest of any node); while driving (not interruptible), cancel and pre-emption wait for the
-        arrival."""
+                       interruptible: bool = True, others_after: int | None = None) -> _Panorama:
+        """Wait for a panorama of `node_id` newer than number `after` (or, given `others_after`, the
+        newest of any node once it is newer than that); while driving (not interruptible), cancel
+        and pre-emption wait for the arrival."""
         with self._lock:
-            while (pano := self._panos.newer(node_id, after) or (self._panos.newest(after) if any_node else None)) is None:
+            while (pano := self._panos.newer(node_id, after) or
+                   (None if others_after is None else self._panos.newest(others_after))) is None:
                 if interruptible:
                     self._check_interrupts(run)
                 if self._closing:
