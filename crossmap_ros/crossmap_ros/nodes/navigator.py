@@ -73,7 +73,7 @@ from crossmap_ros.nodes.common import (
 )
 from crossmap_ros.nodes.heap import release_freed_memory
 from crossmap_ros.nodes.rviz import instruction_marker
-from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
+from crossmap_ros.nodes.text import LOG_CHARS, MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
@@ -126,6 +126,7 @@ class _Run:
     length: float = 0.0  # metres driven
     start_heading: float = 0.0  # robot heading at the first node [rad]
     unknown_words: tuple[str, ...] = ()  # what the model's lexicon could not place (model/lexicon.py)
+    placements: int | None = None  # the map server's placement count when the run began (a reset changes it)
 
     @property
     def cancel_requested(self) -> bool:
@@ -182,6 +183,11 @@ class _Panoramas:
 
     def newer(self, node_id: str, than: int) -> _Panorama | None:
         pano = self.by_node.get(node_id)
+        return pano if pano is not None and pano.count > than else None
+
+    def newest(self, than: int) -> _Panorama | None:
+        """The latest panorama of any node, if it is newer than number `than`."""
+        pano = self.by_node.get(self.latest_node) if self.count > than else None
         return pano if pano is not None and pano.count > than else None
 
 
@@ -267,6 +273,8 @@ class Navigator(Node):
         self._live_goals = 0  # accepted (or being accepted) and not yet ended, at most MAX_LIVE_GOALS
         self._refresh: Any = None  # the idle edges call of _refresh_map_view, and when it was made
         self._refresh_s = -math.inf
+        self._map_problem = ""  # why the map source's last edges call failed ("" once one is answered)
+        self._action_servers = 1  # servers of our action in the graph (more: another navigator by our name)
         # No goal is active at start: the latched value replaces whatever a navigator killed
         # mid-run left in the map server, so teleoperation works again at once.
         self._active_goal_pub.publish(String(data=""))
@@ -477,7 +485,7 @@ class Navigator(Node):
                                       "truncated")
         # The map server says where the robot is; the panorama must be of that node (a reset or
         # an arrival may still be in flight, or a stray publisher may have sent another node's).
-        start, edges = self._adjacent_edges("")
+        start, edges = self._adjacent_edges("", run)
         pano = self._wait_panorama(run, start, 0, time.monotonic() + self._arrival_timeout,
                                    f"no valid panorama of the robot's node {start} within "
                                    f"{self._arrival_timeout:.1f} s")
@@ -494,7 +502,7 @@ class Navigator(Node):
                     return Result.REASON_STEP_LIMIT, f"model limit of {step} actions reached{notes}"
                 return Result.REASON_STOPPED, f"stopped at {pano.node_id} after {step} moves{notes}"
             edge = next(e for e in edges if e.target_id == decision.target_id)
-            pano, edges = self._drive(run, edge)
+            pano, edges = self._drive(run, edge, pano.count)
             run.path.append(edge.target_id)
             run.length += edge.distance
         return Result.REASON_STEP_LIMIT, f"step limit of {run.max_steps} reached{notes}"
@@ -507,35 +515,43 @@ class Navigator(Node):
         if self._closing:
             raise _RunEnded(Result.REASON_ERROR, "navigator shutting down")
 
-    def _drive(self, run: _Run, edge: Edge) -> tuple[_Panorama, list[Edge]]:
+    def _drive(self, run: _Run, edge: Edge, since: int) -> tuple[_Panorama, list[Edge]]:
         """Send the waypoint and wait for arrival: (panorama, edges) of the waypoint's node.
 
         Arrival is a panorama of that node received after the waypoint, confirmed by the map
         server's own answer that the robot is there: a panorama published by anyone else while
-        the robot still drives (or after the waypoint was rejected) is ignored.
+        the robot still drives (or after the waypoint was rejected) is ignored. Any other panorama
+        since the one of the node being left (number `since`) is checked with the map server too:
+        after a reset the run ends at once (_adjacent_edges) instead of waiting out the timeout.
         """
         target = edge.target_id
         with self._lock:
             seen = self._panos.count
+        others = since  # number of the panorama of the node being left
         self._waypoint_pub.publish(self._waypoint(run, edge))
         deadline = time.monotonic() + self._arrival_timeout
         problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
                    "(waypoint rejected, or map server down)")
         while True:
-            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False)
-            node, edges = self._adjacent_edges("")
-            if node == target:
+            pano = self._wait_panorama(run, target, seen, deadline, problem, interruptible=False, others_after=others)
+            node, edges = self._adjacent_edges("", run)
+            arrived = pano.node_id == target and pano.count > seen
+            if arrived and node == target:
                 return pano, edges
-            self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
-                                      f"has the robot at {node}, not yet at the waypoint")
-            seen = pano.count
+            if arrived:
+                self.get_logger().warning(f"[{run.goal_id}] panorama of {target} ignored: the map server "
+                                          f"has the robot at {node}, not yet at the waypoint")
+                seen = pano.count
+            others = max(others, pano.count)
 
     def _wait_panorama(self, run: _Run, node_id: str, after: int, deadline: float, problem: str,
-                       interruptible: bool = True) -> _Panorama:
-        """Wait for a panorama of `node_id` newer than number `after`; while driving
-        (not interruptible), cancel and pre-emption wait for the arrival."""
+                       interruptible: bool = True, others_after: int | None = None) -> _Panorama:
+        """Wait for a panorama of `node_id` newer than number `after` (or, given `others_after`, the
+        newest of any node once it is newer than that); while driving (not interruptible), cancel
+        and pre-emption wait for the arrival."""
         with self._lock:
-            while (pano := self._panos.newer(node_id, after)) is None:
+            while (pano := self._panos.newer(node_id, after) or
+                   (None if others_after is None else self._panos.newest(others_after))) is None:
                 if interruptible:
                     self._check_interrupts(run)
                 if self._closing:
@@ -549,9 +565,10 @@ class Navigator(Node):
                 self._lock.wait(min(remaining, _POLL_S))
             return pano
 
-    def _adjacent_edges(self, node_id: str) -> tuple[str, list[Edge]]:
+    def _adjacent_edges(self, node_id: str, run: _Run) -> tuple[str, list[Edge]]:
         """(node, edges leaving it) from the map server, "" meaning the robot's node; _RunEnded(ERROR)
-        when the server is down or fails."""
+        when the server is down or fails, or when it has placed the robot anew since `run` began
+        (a reset: the run's path would no longer be one the robot drove)."""
         name = self._edges.srv_name
         if not self._edges.wait_for_service(timeout_sec=self._service_timeout):
             raise _RunEnded(Result.REASON_ERROR,
@@ -563,11 +580,15 @@ class Navigator(Node):
         while not done.wait(_POLL_S):
             if self._closing or time.monotonic() > deadline:
                 self._edges.remove_pending_request(future)
+                if not self._closing:
+                    self._map_problem = f"map server did not answer {name} within {self._service_timeout:.1f} s"
                 raise _RunEnded(Result.REASON_ERROR, "navigator shutting down" if self._closing else
                                 f"map server did not answer {name} within {self._service_timeout:.1f} s")
         response = future.result()
         if not response.success:
+            self._map_problem = f"map server: {cut(response.message, LOG_CHARS)}"
             raise _RunEnded(Result.REASON_ERROR, f"map server: {cut(response.message)}")
+        self._map_problem = ""
         edges = list(response.edges)
         longest = max([len(response.node_id), *(len(e.target_id) for e in edges)])
         if longest > MAX_ID_CHARS or not response.node_id:
@@ -576,6 +597,11 @@ class Navigator(Node):
         self._robot_position = response.position
         with self._lock:
             self._panos.learn(response.node_id, [e.target_id for e in edges])
+        if run.placements is None:
+            run.placements = response.placements
+        elif response.placements != run.placements:
+            raise _RunEnded(Result.REASON_ERROR, f"the robot was reset to {for_log(response.node_id)} during the run "
+                                                 "(the map server placed it anew); send the instruction again from there")
         return response.node_id, edges
 
     # -- outputs -----------------------------------------------------------------------------------
@@ -633,7 +659,28 @@ class Navigator(Node):
 
     def _on_timer(self) -> None:
         self._refresh_map_view()
+        self._watch_action_servers()
         self._publish_diagnostics()
+
+    def _watch_action_servers(self) -> None:
+        """Say loudly when another node serves this navigator's action (two navigators by one name,
+        e.g. `ros2 run ... navigator` beside a launch or bringup that has its own): goals would go
+        to either. Not refused at start: a navigator restarted after a crash still sees the dead
+        one's server until its DDS lease ends, and a respawned robot must come up."""
+        servers = self.count_services(f"{names.private(names.FOLLOW_INSTRUCTION)}/_action/send_goal")
+        previous, self._action_servers = self._action_servers, servers
+        if servers > 1 and servers != previous:
+            self.get_logger().error(self._duplicate_message())
+        elif servers <= 1 < previous:
+            self.get_logger().info(f"{self._action_name()} has one action server again (this navigator)")
+
+    def _action_name(self) -> str:
+        return self.resolve_topic_name(names.private(names.FOLLOW_INSTRUCTION), only_expand=True)
+
+    def _duplicate_message(self) -> str:
+        return (f"{self._action_servers} action servers on {self._action_name()}: another navigator runs "
+                "under this name and goals go to either; stop one, or start it in another namespace "
+                "(-r __ns:=/robot2). (A killed one stays in the graph until its DDS lease ends.)")
 
     def _refresh_map_view(self) -> None:
         """While idle, ask the map server where the robot is (at most once a _REFRESH_S, one call at
@@ -646,6 +693,7 @@ class Navigator(Node):
             previous, self._refresh_s = self._refresh, now
         if previous is not None and not previous.done():  # unanswered for a whole period: give up on it
             self._edges.remove_pending_request(previous)
+            self._map_problem = f"map server did not answer {self._edges.srv_name} within {_REFRESH_S:.1f} s"
         if self._edges.service_is_ready():
             future = self._edges.call_async(GetAdjacentEdges.Request(node_id=""))
             with self._lock:
@@ -658,7 +706,10 @@ class Navigator(Node):
         response = future.result()
         ids = [response.node_id, *(e.target_id for e in response.edges)]
         if not response.success or not response.node_id or max(len(i) for i in ids) > MAX_ID_CHARS:
+            self._map_problem = (f"map server: {cut(response.message, LOG_CHARS)}" if not response.success else
+                                 "map server answered an empty or overlong node id")
             return
+        self._map_problem = ""
         with self._lock:
             if self._active is None and self._pending is None:  # a run's own answers are newer
                 self._panos.learn(response.node_id, ids[1:])
@@ -666,8 +717,15 @@ class Navigator(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             active, panos = self._active, self._panos
+        map_ready = self._edges.service_is_ready()
         if self._policy is None:
             level, message = DiagnosticStatus.ERROR, self._policy_error
+        elif self._action_servers > 1:
+            level, message = DiagnosticStatus.ERROR, self._duplicate_message()
+        elif not map_ready:  # no goal can run: each would end "map server not available"
+            level, message = DiagnosticStatus.ERROR, f"map server not available: no server on {self._edges.srv_name}"
+        elif self._map_problem:
+            level, message = DiagnosticStatus.WARN, self._map_problem
         elif panos.rejection and panos.count == 0:
             level, message = DiagnosticStatus.WARN, panos.rejection
         elif active is not None:
@@ -679,8 +737,8 @@ class Navigator(Node):
             "instruction": for_log(active.instruction) if active else "",
             "steps": str(max(0, len(active.path) - 1)) if active else "0",
             "robot_node": panos.latest_node, "map_robot_node": panos.map_node, "last_outcome": self._last_outcome,
-            "map_server": "available" if self._edges.service_is_ready() else "not available",
-            "last_panorama_rejection": panos.rejection,
+            "map_server": "available" if map_ready else "not available",
+            "last_panorama_rejection": panos.rejection, "action_servers": str(self._action_servers),
         }
         status = DiagnosticStatus(level=level, name="crossmap: navigator", message=message,
                                   hardware_id=self.get_fully_qualified_name(),
@@ -706,6 +764,13 @@ class Navigator(Node):
             active = self._active
         if active is not None:
             self._finish(active, Result.REASON_ERROR, "navigator shutting down")
+
+    def destroy_node(self) -> None:
+        """Destroy the action server first: rclpy's destroy_node leaves waitables alone, and the
+        server's handle keeps the node alive in the DDS graph (a stopped navigator then still showed
+        as a second server of its action until its lease ended, about 20 s)."""
+        self._action.destroy()
+        super().destroy_node()
 
 
 _REASONS = {Result.REASON_STOPPED: "stopped", Result.REASON_STEP_LIMIT: "step limit",
