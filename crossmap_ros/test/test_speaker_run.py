@@ -107,6 +107,18 @@ def test_cli_trains_a_raw_action_speaker(world_dir: Path, tmp_path: Path) -> Non
     assert state["features"] == "raw_actions" and state["cmt_sha256"] is None
 
 
+def test_the_speakers_window_is_a_run_field(world_dir: Path, tmp_path: Path) -> None:
+    """--max-tokens widens what the speaker learns to write and can decode; a resume keeps it."""
+    out = tmp_path / "wide"
+    args = ["train", "--phase", "speaker", "--speaker-features", "raw_actions", "--speaker-size", "tiny",
+            "--updates", "2", "--eval-every", "2", "--eval-paths", "4", "--batch-size", "6",
+            "--world", str(world_dir), "--out", str(out), "--no-progress"]
+    assert main([*args, "--max-tokens", "60"]) == 0
+    assert json.loads((out / "run.json").read_text())["speaker_config"]["max_tokens"] == 60
+    assert json.loads((out / "speaker" / "config.json").read_text())["config"]["max_tokens"] == 60
+    assert main([*args, "--max-tokens", "50", "--resume"]) != 0  # the recipe's window cannot change
+
+
 def test_resume_with_fewer_updates_ends_a_time_boxed_run(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "boxed"
     run = SpeakerRun(SpeakerRunConfig(**TINY), world_dir, out, cmt_dir, progress=False, max_minutes=0.0)

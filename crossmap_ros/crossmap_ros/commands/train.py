@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-every", type=int, help="updates between periodic evaluations (> 0)")
     parser.add_argument("--max-tokens", type=int,
                         help="instruction length in subword tokens incl. CLS and SEP (paper: 42; 16%% of R2R "
-                             "instructions are longer; up to 512 with MiniLM's positions); navigation phase")
+                             "instructions are longer; up to 512 with MiniLM's positions); navigation and speaker phases")
     parser.add_argument("--model-set", action="append", default=[], metavar="FIELD=VALUE", type=_model_setting,
                         help="set a field of the model config (e.g. dropout=0.3, env_dropout=0.2; VALUE is read "
                              "as JSON, else as text); repeatable; navigation phase")

@@ -38,7 +38,7 @@ def run_speaker(args: argparse.Namespace) -> int:
     overrides = {"features": args.speaker_features, "size": args.speaker_size, "updates": args.updates,
                  "eval_every": args.eval_every, "eval_paths": args.eval_paths,
                  "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
-                 "lr": args.lr, "seed": args.seed, "precision": args.precision}
+                 "lr": args.lr, "seed": args.seed, "precision": args.precision, "max_tokens": args.max_tokens}
     changes: dict[str, list] = {}
     if saved is not None:  # --updates may extend a finished run, or end a time-boxed one where it is
         config, changes = apply_on_resume(SpeakerRunConfig.from_dict(saved["speaker_config"]), overrides, args.out,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
 
@@ -26,6 +26,9 @@ class SpeakerRunConfig(RunConfig):
     """Paths per val split in periodic evaluation (greedy decoding; fixed subset)."""
     final_paths: int = 200
     max_steps: int = MAX_STEPS
+    max_tokens: int = MAX_TOKENS
+    """The speaker's window in subword tokens incl. CLS and SEP: what it learns to write and the
+    longest description it can decode (a training instruction longer than it is cut)."""
     checkpoint_every: int = 100
     seed: int = 0
     precision: str = "auto"
@@ -37,5 +40,7 @@ class SpeakerRunConfig(RunConfig):
             raise ValueError(f"unknown speaker features {self.features!r}; choose from {FEATURES}")
         if self.updates <= 0 or self.eval_every <= 0 or self.batch_size <= 0:
             raise ValueError("need updates > 0, eval_every > 0 and batch_size > 0")
+        if self.max_tokens < 3:
+            raise ValueError(f"max_tokens must be at least 3 (CLS, a subword, SEP), got {self.max_tokens}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")

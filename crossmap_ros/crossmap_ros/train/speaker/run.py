@@ -64,7 +64,7 @@ class SpeakerRun:
         self.precision = resolve_precision(config.precision, self.device)
         """What `config.precision` computes the speaker's updates in here (run.json, results.json)."""
         self.precision.announce()
-        setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
+        setup = TrainingWorld.load(world, ("train", *VAL_SPLITS), max_tokens=config.max_tokens)
         self.world_dir, self.tables = setup.directory, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
         self.cmt_dir, self.cmt_digest = None, None
@@ -75,7 +75,7 @@ class SpeakerRun:
             self.cmt_digest = weights_digest(self.cmt_dir)
             self.features, dim = CMTPathFeatures(model), model.config.hidden
         torch.manual_seed(config.seed)
-        self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps)).to(self.device)
+        self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps, config.max_tokens)).to(self.device)
         self.optimizer = config.adam(self.speaker)
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
         self.update, self.train_seconds, self.best = 0, 0.0, -1.0

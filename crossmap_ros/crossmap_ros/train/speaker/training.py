@@ -23,7 +23,7 @@ from torch import nn
 
 from crossmap_ros.eval.text_metrics import text_scores
 from crossmap_ros.model.cmt import CrossMapTransformer
-from crossmap_ros.model.config import SpeakerConfig
+from crossmap_ros.model.config import MAX_TOKENS, SpeakerConfig
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.precision import autocast
 from crossmap_ros.model.speaker import CrossMapSpeaker
@@ -58,15 +58,16 @@ class RawPathFeatures:
         return action_inputs * step_mask.unsqueeze(-1)
 
 
-def speaker_config(size: str, action_dim: int, max_actions: int) -> SpeakerConfig:
-    """Speaker at a named size reading `action_dim`-d features; `tiny` skips MiniLM (tests)."""
+def speaker_config(size: str, action_dim: int, max_actions: int, max_tokens: int = MAX_TOKENS) -> SpeakerConfig:
+    """Speaker at a named size reading `action_dim`-d features, `max_tokens` wide; `tiny` skips
+    MiniLM (tests)."""
     if size == "tiny":
-        return SpeakerConfig(action_dim=action_dim, hidden=32, heads=2, ff_dim=64, layers=1,
-                             dropout=0.0, max_actions=max_actions, word_dim=16, pretrained_words=False)
+        return SpeakerConfig(action_dim=action_dim, hidden=32, heads=2, ff_dim=64, layers=1, dropout=0.0,
+                             max_actions=max_actions, word_dim=16, pretrained_words=False, max_tokens=max_tokens)
     if size not in SPEAKER_SIZES:
         raise ValueError(f"unknown speaker size {size!r}; choose from {SPEAKER_SIZES}")
     base = getattr(SpeakerConfig, size)(action_dim)
-    return dataclasses.replace(base, max_actions=max(base.max_actions, max_actions))
+    return dataclasses.replace(base, max_actions=max(base.max_actions, max_actions), max_tokens=max_tokens)
 
 
 @dataclass
