@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Panorama.msg"
   "msg/Waypoint.msg"
   "msg/NavigatedPath.msg"
+  "msg/WaypointStatus.msg"
   "srv/GetAdjacentEdges.srv"
   "srv/DescribePath.srv"
   "srv/ResetRobot.srv"

@@ -105,6 +105,30 @@ if ! step_done interfaces "$iface_hash"; then
   mark_done interfaces "$iface_hash"
 fi
 
+# tf2_msgs/msg/TFMessage (the /tf type) is not among the Jazzy PyPI wheels: build the stand-in of
+# compat/ (the same definition, so the same type hash) only when no tf2_msgs is importable, so a
+# venv on a sourced Jazzy install keeps the system's.
+tf2_hash="$(inputs_hash "$STAMPS/deps" "$REPO"/compat/tf2_msgs/{CMakeLists.txt,package.xml,msg/TFMessage.msg})"
+if step_done tf2_msgs "$tf2_hash"; then
+  :
+elif "$VENV/bin/python" -c 'import tf2_msgs.msg' 2>/dev/null \
+    && ! [[ -f "$VENV/share/tf2_msgs/crossmap-compat" ]]; then
+  log "tf2_msgs: using the installed one ($("$VENV/bin/python" -c 'import tf2_msgs; print(tf2_msgs.__file__)'))"
+else
+  log "building tf2_msgs (TFMessage only, compat/tf2_msgs) into the venv: no tf2_msgs is importable"
+  fix_cmake_exports
+  build_dir="$REPO/build/venv-tf2_msgs"
+  rm -rf "$build_dir"; mkdir -p "$REPO/build"
+  cmake -S "$REPO/compat/tf2_msgs" -B "$build_dir" -DCMAKE_INSTALL_PREFIX="$VENV" \
+    -DCMAKE_PREFIX_PATH="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
+    > "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  cmake --build "$build_dir" -j2 >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  cmake --install "$build_dir" >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  touch "$VENV/share/tf2_msgs/crossmap-compat"  # marks the stand-in, so a later run rebuilds it when it changes
+  AMENT_PREFIX_PATH="$VENV" "$VENV/bin/python" -c 'from tf2_msgs.msg import TFMessage'
+  mark_done tf2_msgs "$tf2_hash"
+fi
+
 pkg_hash="$(inputs_hash "$REPO"/crossmap_ros/{setup.py,setup.cfg,package.xml})"
 if ! step_done package "$pkg_hash"; then
   log "installing crossmap_ros (editable) and its share files"
