@@ -40,6 +40,9 @@ setup(
             "navigator = crossmap_ros.nodes.navigator:main",
             "speaker = crossmap_ros.nodes.speaker:main",
             "bringup = crossmap_ros.nodes.bringup:main",
+            "graph_localizer = crossmap_ros.nodes.graph_localizer:main",
+            "waypoint_bridge = crossmap_ros.nodes.waypoint_bridge:main",
+            "robot_sim = crossmap_ros.nodes.robot_sim:main",
         ],
     },
 )

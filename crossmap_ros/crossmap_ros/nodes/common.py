@@ -87,6 +87,16 @@ def declare(node: Node, name: str, default: P, description: str, *, read_only: b
     return node.get_parameter(name).value
 
 
+def frame_parameter(node: Node, name: str, default: str, description: str) -> str:
+    """A read-only frame id parameter; a StartupError for an empty one, one with spaces or a leading
+    '/' (tf2 refuses those)."""
+    value = declare(node, name, default, description, read_only=True)
+    if not value or any(c.isspace() for c in value) or value.startswith("/"):
+        raise StartupError(f"{node.get_name()}: parameter {name!r} must be a frame id without spaces or "
+                           f"a leading '/' (tf2's rule), got {value!r}")
+    return value
+
+
 def follow_parameters(node: Node, setters: Mapping[str, Callable[[Any], None]]) -> None:
     """Apply run-time changes of these parameters once rclpy has accepted them (range, type).
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import IO
 
 ParamValue = str | int | float | bool
-NODE_NAMES = ("map_server", "navigator", "speaker", "bringup")
+NODE_NAMES = ("map_server", "navigator", "speaker", "bringup", "graph_localizer", "waypoint_bridge", "robot_sim")
 # -P: keep the working directory off sys.path; run from the repository root, the `crossmap_ros/`
 # package folder there would otherwise shadow the installed Python package.
 _SAFE_PATH = ["-P"] if sys.version_info >= (3, 11) else []

@@ -23,12 +23,13 @@ from crossmap_ros.nodes.common import (
     LATCHED_QOS,
     declare,
     follow_parameters,
+    frame_parameter,
     spin_nodes,
 )
 from crossmap_ros.nodes.frames import Transform
 from crossmap_ros.nodes.text import for_log, id_problem
 from crossmap_ros.nodes.tf import TfBroadcaster
-from crossmap_ros.nodes.topo_map import TopologicalMapSource, frame_parameter, node_transform
+from crossmap_ros.nodes.topo_map import TopologicalMapSource, node_transform
 
 MOTION_RATE_HZ = 20.0
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 MAP_SERVER = "topo_map_server"
 NAVIGATOR = "navigator"
 SPEAKER = "speaker"
+WAYPOINT_BRIDGE = "waypoint_bridge"  # waypoints -> poses for the robot's navigation (goal_pose or Nav2)
+ROBOT_SIM = "robot_sim"  # kinematic robot: drives to goal_pose / NavigateToPose goals, publishes tf and odom
 
 # In the namespace.
 PANORAMA = "panorama"  # map server -> navigator: the panorama of the node the robot arrived at
@@ -17,6 +19,14 @@ WAYPOINT = "next_waypoint"  # navigator (or teleoperation) -> map server: drive 
 INSTRUCTION = "nav_instruction"  # anyone -> navigator: the action-less way to give an instruction
 DIAGNOSTICS = "diagnostics"  # navigator's status (diagnostic_msgs), the ROS-wide topic name
 DESCRIBE_PATH = "describe_path"  # speaker's service
+WAYPOINT_STATUS = "waypoint_status"  # waypoint_bridge -> navigator: what became of each waypoint
+
+# The robot's navigation stack speaks these (Nav2's and RViz's names, relative like theirs).
+GOAL_POSE = "goal_pose"  # geometry_msgs/PoseStamped: RViz's goal tool, Nav2's bt_navigator
+NAVIGATE_TO_POSE = "navigate_to_pose"  # nav2_msgs/action/NavigateToPose
+INITIAL_POSE = "initialpose"  # geometry_msgs/PoseWithCovarianceStamped: AMCL's (the simulator teleports)
+ODOM = "odom"  # nav_msgs/Odometry
+# tf's /tf and /tf_static are absolute, as in tf2_ros (nodes/tf.py).
 
 # Private to the map server.
 ADJACENT_EDGES = "get_adjacent_edges"  # service

@@ -39,10 +39,10 @@ from typing import Any
 
 import numpy as np
 from crossmap_interfaces.action import FollowInstruction
-from crossmap_interfaces.msg import Edge, NavigatedPath, Panorama, Waypoint
+from crossmap_interfaces.msg import Edge, NavigatedPath, Panorama, Waypoint, WaypointStatus
 from crossmap_interfaces.srv import GetAdjacentEdges
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -65,15 +65,19 @@ from crossmap_ros.nodes.common import (
     declare,
     device_problem,
     follow_parameters,
+    frame_parameter,
     precision_problem,
     runtime_problem,
     r2r_heading,
     ros_yaw,
     spin_nodes,
 )
+from crossmap_ros.eval.success import SUCCESS_DISTANCE
+from crossmap_ros.nodes.frames import Transform, planar_distance
 from crossmap_ros.nodes.heap import release_freed_memory
 from crossmap_ros.nodes.rviz import instruction_marker
 from crossmap_ros.nodes.text import MAX_ID_CHARS, cut, for_log, id_problem, read_instruction
+from crossmap_ros.nodes.tf import TfLookup, pose_msg
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.world.geometry import NUM_VIEWS
 
@@ -89,6 +93,7 @@ MAX_LIVE_GOALS = 16  # goals accepted and not yet ended; more are REJECTED "over
 # 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
 # soak); clients ask for the result as soon as the goal is accepted, so a minute is plenty.
 _RESULT_KEPT_S = 60
+_ODOMETER_S = 0.1  # how often a run samples the robot's tf pose for the distance driven
 
 
 MAX_UNKNOWN_SHOWN = 20
@@ -126,6 +131,12 @@ class _Run:
     length: float = 0.0  # metres driven
     start_heading: float = 0.0  # robot heading at the first node [rad]
     unknown_words: tuple[str, ...] = ()  # what the model's lexicon could not place (model/lexicon.py)
+    target: str = ""  # the node of the waypoint being driven to
+    arrived: str = ""  # the last node waypoint_bridge reported ARRIVED for this run
+    bridged: bool = False  # a waypoint_bridge reported on this run's waypoints
+    failure: str = ""  # why waypoint_bridge FAILED the waypoint being driven
+    driven: float = 0.0  # metres the robot moved, from tf
+    last_xyz: tuple[float, float, float] | None = None  # the odometer's last tf sample
 
     @property
     def cancel_requested(self) -> bool:
@@ -217,6 +228,13 @@ class Navigator(Node):
         waypoint_topic = declare(self, "waypoint_topic", names.WAYPOINT, "Waypoint output topic.", read_only=True)
         instruction_topic = declare(self, "instruction_topic", names.INSTRUCTION,
                                     "Instruction input topic (std_msgs/String).", read_only=True)
+        self._map_frame = frame_parameter(self, "map_frame", MAP_FRAME, "Global frame of waypoints, poses and "
+                                          "paths (REP 105 map).")
+        self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame: its pose "
+                                           "in map_frame, from tf, judges success and measures the distance driven.")
+        status_topic = declare(self, "waypoint_status_topic", names.WAYPOINT_STATUS, "WaypointStatus input "
+                               "(waypoint_bridge): a FAILED waypoint of the run ends it with the reason.",
+                               read_only=True)
         diag_period = declare(self, "diagnostics_period_s", 1.0, "Period of diagnostics messages [s].",
                               limits=(0.01, 3600.0))
         self._feature_limit = declare(
@@ -240,6 +258,10 @@ class Navigator(Node):
         self._marker_pub = self.create_publisher(Marker, names.private(names.INSTRUCTION_MARKER), LATCHED_QOS)
         self.create_subscription(Panorama, panorama_topic, self._on_panorama, PANORAMA_QOS, callback_group=group)
         self.create_subscription(String, instruction_topic, self._on_instruction, COMMAND_QOS, callback_group=group)
+        self.create_subscription(WaypointStatus, status_topic, self._on_waypoint_status, COMMAND_QOS,
+                                 callback_group=group)
+        self._tf, self._tf_missing = self._tf_lookup()
+        self.create_timer(_ODOMETER_S, self._on_odometer, callback_group=group)
         self._action = ActionServer(
             self, FollowInstruction, names.private(names.FOLLOW_INSTRUCTION), self._execute_goal,
             goal_callback=self._on_goal, cancel_callback=lambda _goal: CancelResponse.ACCEPT,
@@ -394,7 +416,7 @@ class Navigator(Node):
             with self._lock:
                 self._live_goals -= 1
         result = run.result
-        if result.reason == Result.REASON_STOPPED:
+        if result.success:
             goal_handle.succeed()
         elif result.reason == Result.REASON_CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
@@ -490,6 +512,7 @@ class Navigator(Node):
             self._feedback(run, step + 1, pano.node_id, decision.target_id or "", probability,
                            decision.probabilities.get("STOP", 1.0))
             if decision.stop:
+                self._wait_stopped(run)
                 if decision.forced:
                     return Result.REASON_STEP_LIMIT, f"model limit of {step} actions reached{notes}"
                 return Result.REASON_STOPPED, f"stopped at {pano.node_id} after {step} moves{notes}"
@@ -517,6 +540,7 @@ class Navigator(Node):
         target = edge.target_id
         with self._lock:
             seen = self._panos.count
+            run.target, run.failure = target, ""
         self._waypoint_pub.publish(self._waypoint(run, edge))
         deadline = time.monotonic() + self._arrival_timeout
         problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
@@ -536,6 +560,8 @@ class Navigator(Node):
         (not interruptible), cancel and pre-emption wait for the arrival."""
         with self._lock:
             while (pano := self._panos.newer(node_id, after)) is None:
+                if run.failure:  # waypoint_bridge gave up on the waypoint: its reason, not a timeout
+                    raise _RunEnded(Result.REASON_ERROR, run.failure)
                 if interruptible:
                     self._check_interrupts(run)
                 if self._closing:
@@ -578,22 +604,114 @@ class Navigator(Node):
             self._panos.learn(response.node_id, [e.target_id for e in edges])
         return response.node_id, edges
 
+    # -- the robot's pose and its waypoints ------------------------------------------------------
+    def _tf_lookup(self) -> tuple[TfLookup | None, str]:
+        """tf for the robot's pose; without tf2_msgs the node still runs on the map source's node positions."""
+        try:
+            return TfLookup(self), ""
+        except StartupError as error:
+            self.get_logger().warning(f"robot pose from the map source's node positions only: {error}")
+            return None, "tf2_msgs not importable"
+
+    def _robot_pose(self) -> tuple[Transform | None, str]:
+        """map_frame <- base_frame from tf, and where it came from (or why it is unknown)."""
+        if self._tf is None:
+            return None, self._tf_missing
+        try:
+            return self._tf.lookup(self._map_frame, self._base_frame), f"tf {self._map_frame} -> {self._base_frame}"
+        except LookupError as error:
+            return None, f"no tf {self._map_frame} -> {self._base_frame}: {cut(str(error))}"
+
+    def _pose_msg(self, pose: Transform | None) -> PoseStamped:
+        """The robot's pose as a message; an empty frame_id says it is unknown."""
+        return pose_msg(self._map_frame, pose, self.get_clock().now().to_msg()) if pose else PoseStamped()
+
+    @staticmethod
+    def _distance_driven(run: _Run) -> float:
+        """Metres the robot moved in this run: from tf when it was seen, else the edges' lengths."""
+        return run.driven if run.last_xyz is not None else run.length
+
+    def _on_odometer(self) -> None:
+        """While a run is active, add up how far the robot's tf pose moved."""
+        with self._lock:
+            run = self._active
+        if run is None:
+            return
+        pose, _source = self._robot_pose()
+        if pose is None:
+            return
+        xyz = pose.translation
+        with self._lock:
+            if run.last_xyz is not None:
+                run.driven += math.dist(run.last_xyz, xyz)
+            run.last_xyz = xyz
+
+    def _on_waypoint_status(self, msg: WaypointStatus) -> None:
+        """waypoint_bridge's word on the waypoint being driven: a failure ends the run with its reason."""
+        with self._lock:
+            run = self._active
+            if run is None or msg.goal_id != run.goal_id or msg.node_id != run.target:
+                return
+            run.bridged = True
+            if msg.status == WaypointStatus.ARRIVED:
+                run.arrived = msg.node_id
+            elif msg.status == WaypointStatus.FAILED:
+                run.failure = cut(msg.message) or f"waypoint {for_log(msg.node_id)} failed"
+            self._lock.notify_all()
+
+    def _wait_stopped(self, run: _Run) -> None:
+        """On STOP, wait (up to the arrival timeout) until waypoint_bridge says the robot reached the
+        last waypoint, so success is judged where the robot stopped, not where it entered the node."""
+        deadline = time.monotonic() + self._arrival_timeout
+        with self._lock:
+            while run.bridged and run.target and run.arrived != run.target and not run.failure:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self._closing:
+                    return
+                self._lock.wait(min(remaining, _POLL_S))
+
+    def _judged(self, run: _Run, reason: int, message: str) -> Any:
+        """The run's result: success only when the policy chose STOP and the robot stopped within
+        SUCCESS_DISTANCE of that node (by tf; by the map source's node position where tf is missing)."""
+        stop_node = run.path[-1] if run.path else ""
+        pose, source = self._robot_pose()
+        if pose is None and stop_node:
+            node = self._robot_position
+            source = f"the map source's position of {stop_node} ({source})"
+            pose = Transform((node.x, node.y, node.z))
+        gap = -1.0
+        if pose is not None and stop_node:
+            node = self._robot_position  # of path[-1]: the last edges answer was the robot's node
+            gap = planar_distance(pose.translation, (node.x, node.y, node.z))
+        at_node = 0.0 <= gap < SUCCESS_DISTANCE
+        success = reason == Result.REASON_STOPPED and at_node
+        if reason == Result.REASON_STOPPED:
+            verdict = "within" if at_node else "outside"
+            message += (f"; robot {gap:.2f} m from {stop_node}, {verdict} the {SUCCESS_DISTANCE:g} m success radius "
+                        f"(pose from {source})" if gap >= 0 else f"; robot pose unknown ({source}): not a success")
+        return Result(success=success, reason=reason, message=message, path=list(run.path), path_length=run.length,
+                      unknown_words=_shown(run.unknown_words), stop_node_id=stop_node,
+                      final_pose=self._pose_msg(pose), distance_to_stop_node=gap, success_radius=SUCCESS_DISTANCE,
+                      robot_at_stop_node=at_node, distance_driven=self._distance_driven(run), pose_source=source)
+
     # -- outputs -----------------------------------------------------------------------------------
     def _waypoint(self, run: _Run, edge: Edge) -> Waypoint:
-        msg = Waypoint(node_id=edge.target_id, position=edge.target_position, goal_id=run.goal_id)
+        msg = Waypoint(node_id=edge.target_id, position=edge.target_position, goal_id=run.goal_id, yaw=edge.yaw)
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = MAP_FRAME
+        msg.header.frame_id = self._map_frame
         return msg
 
     def _feedback(self, run: _Run, step: int, current: str, nxt: str, probability: float, stop: float) -> None:
         self.get_logger().info(f"[{run.goal_id}] step {step}: at {current} -> {nxt or 'STOP'} (p={probability:.2f})")
         self._marker_pub.publish(instruction_marker(run.instruction, self._robot_position,
-                                                    self.get_clock().now().to_msg()))
+                                                    self.get_clock().now().to_msg(), self._map_frame))
         if run.goal_handle is not None:
+            pose, _source = self._robot_pose()
             run.goal_handle.publish_feedback(FollowInstruction.Feedback(
                 step=step, current_node_id=current, next_node_id=nxt,
                 probability=float(probability), stop_probability=float(stop),
-                unknown_words=_shown(run.unknown_words)))
+                unknown_words=_shown(run.unknown_words), robot_pose=self._pose_msg(pose),
+                distance_driven=self._distance_driven(run)))
 
     def _finish(self, run: _Run, reason: int, message: str) -> None:
         """Record the result, publish the path latched, log, and release a waiting goal (once).
@@ -605,12 +723,10 @@ class Navigator(Node):
             if run.finished:
                 return
             run.finished = True
-        result = Result(success=reason == Result.REASON_STOPPED, reason=reason, message=message,
-                        path=list(run.path), path_length=run.length,
-                        unknown_words=_shown(run.unknown_words))
+        result = self._judged(run, reason, message)
         run.result = result
         try:
-            self._publish_outcome(run, reason, message, result)
+            self._publish_outcome(run, reason, result.message, result)
         finally:
             if run.waiter is not None:
                 run.waiter.set_result(None)
@@ -621,7 +737,7 @@ class Navigator(Node):
             msg = NavigatedPath(goal_id=run.goal_id, instruction=run.instruction, path=list(run.path),
                                 start_yaw=ros_yaw(run.start_heading), reason=reason, success=result.success)
             msg.header.stamp = self.get_clock().now().to_msg()
-            msg.header.frame_id = MAP_FRAME
+            msg.header.frame_id = self._map_frame
             self._path_pub.publish(msg)
         summary = f"[{run.goal_id}] ended ({_REASONS[reason]}): {message}; path {' -> '.join(run.path) or '-'}"
         if reason == Result.REASON_ERROR:

@@ -17,11 +17,11 @@ TEXT_ABOVE_M = 1.2  # above the robot's node, so the text does not hide the node
 WRAP_CHARS = 48
 
 
-def instruction_marker(text: str, at: Point, stamp: Time) -> Marker:
+def instruction_marker(text: str, at: Point, stamp: Time, frame: str = MAP_FRAME) -> Marker:
     """A view-facing text marker with `text` (wrapped) floating above the point `at`."""
     marker = Marker(ns="instruction", id=0, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD,
                     text=_wrap(text), color=ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0))
-    marker.header.stamp, marker.header.frame_id = stamp, MAP_FRAME
+    marker.header.stamp, marker.header.frame_id = stamp, frame
     marker.pose.position = Point(x=at.x, y=at.y, z=at.z + TEXT_ABOVE_M)
     marker.pose.orientation.w = 1.0
     marker.scale.z = TEXT_HEIGHT_M

@@ -43,6 +43,7 @@ from crossmap_ros.nodes.common import (
     SERVICE_QOS,
     StartupError,
     declare,
+    frame_parameter,
     r2r_heading,
     ros_yaw,
 )
@@ -51,15 +52,6 @@ from crossmap_ros.nodes.text import for_log
 from crossmap_ros.nodes.tf import pose_msg
 from crossmap_ros.world.graph import NavGraph
 from crossmap_ros.world.world import World
-
-
-def frame_parameter(node: Node, name: str, default: str, description: str) -> str:
-    """A frame id parameter (read-only); a StartupError for an empty one or one with spaces."""
-    value = declare(node, name, default, description, read_only=True)
-    if not value or any(c.isspace() for c in value) or value.startswith("/"):
-        raise StartupError(f"{node.get_name()}: parameter {name!r} must be a frame id without spaces or "
-                           f"a leading '/' (tf2's rule), got {value!r}")
-    return value
 
 
 class TopologicalMapSource(Node):
