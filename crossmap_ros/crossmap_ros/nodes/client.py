@@ -24,6 +24,8 @@ from std_msgs.msg import String
 
 from crossmap_ros.nodes import names
 from crossmap_ros.nodes.dds import apply_network_default
+from crossmap_ros.nodes.frames import Transform
+from crossmap_ros.nodes.tf import TfLookup
 from crossmap_ros.nodes.common import (
     ACTION_QOS,
     COMMAND_QOS,
@@ -73,6 +75,7 @@ class CrossMapClient:
         self.node.create_subscription(NavigatedPath, names.of_node(navigator, names.NAVIGATED_PATH),
                                       self._keep(self.paths), LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics, DIAGNOSTICS_QOS)
+        self._tf: TfLookup | None = None  # made on the first robot_pose()
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._spin, name=f"{name}-spin", daemon=True)
@@ -156,6 +159,13 @@ class CrossMapClient:
         """Wait until `predicate()` (checked whenever a message arrives) holds, or time out."""
         with self._lock:
             return self._lock.wait_for(predicate, timeout=timeout_s)
+
+    def robot_pose(self, frame: str = "map", base_frame: str = "base_link") -> Transform:
+        """The robot's newest pose `frame` <- `base_frame` from tf; LookupError saying what is missing."""
+        with self._lock:
+            if self._tf is None:
+                self._tf = TfLookup(self.node)
+        return self._tf.lookup(frame, base_frame)
 
     def navigator_value(self, key: str) -> str | None:
         """A value from the navigator's latest diagnostics status (None before the first one)."""

@@ -9,8 +9,9 @@ nodes stacked on two floors are not confused), then any node of the scan.
 
 A reset (`~/reset`, and the start with initial_pose_at_start) publishes the node's pose on
 `initialpose`: robot_sim teleports there; on a real robot AMCL re-localises there. Until the
-robot is seen at that node no panorama is published, so the navigator never takes a node's
-panorama while the robot stands elsewhere.
+robot is seen at that node, facing the yaw asked for, no panorama is published, so the navigator
+never takes a node's panorama while the robot stands elsewhere; a reset answers once the robot is
+seen there (with the new panorama out), or fails after reset_timeout_s saying where it is.
 
 The panoramas are the world's recorded ones (a pre-scanned house, as R2R's). The contract
 this node implements is in nodes/topo_map.py and docs/ROBOT.md.
@@ -19,6 +20,7 @@ this node implements is in nodes/topo_map.py and docs/ROBOT.md.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from crossmap_interfaces.srv import ResetRobot
@@ -31,6 +33,8 @@ from crossmap_ros.nodes.tf import TfLookup
 from crossmap_ros.nodes.topo_map import TopologicalMapSource
 
 _WAIT_LOG_S = 5.0  # how often "waiting for the robot to reach ..." is logged
+_RESET_POLL_S = 0.02  # a reset looks at tf this often until the robot is at the node
+_YAW_TOLERANCE = 0.3  # [rad] a placed robot counts as there once it faces the yaw asked for this closely
 
 
 class GraphLocalizer(TopologicalMapSource):
@@ -47,11 +51,13 @@ class GraphLocalizer(TopologicalMapSource):
             self, "initial_pose_at_start", False, "Publish the start node's pose on initialpose at start "
             "(robot_sim teleports there; AMCL re-localises); false: wait for the robot to be seen at a node.",
             read_only=True)
+        self._reset_timeout = declare(self, "reset_timeout_s", 5.0, "A reset fails when the robot is not seen "
+                                      "at the node within this time [s].", limits=(0.1, 600.0))
         self._initial_pub = self.create_publisher(PoseWithCovarianceStamped, names.INITIAL_POSE, LATCHED_QOS)
         self._tf = TfLookup(self)
         self._settled = False  # the robot has been seen at self._node_id since the last placement
         self._told = False  # the current placement was published on initialpose
-        self._tf_problem = "no lookup yet"
+        self._unsettled = "no tf seen yet"  # why the robot does not count as at the placed node
         self._waiting_log_s = -math.inf
         self._start()
         self._told = self._initial_pose_at_start
@@ -69,9 +75,21 @@ class GraphLocalizer(TopologicalMapSource):
 
     def _on_reset(self, request: ResetRobot.Request, response: ResetRobot.Response) -> ResetRobot.Response:
         response = super()._on_reset(request, response)
-        if response.success:
-            self._told = True
-            self._tell_localisation()
+        if not response.success:
+            return response
+        self._told = True
+        self._tell_localisation()
+        deadline = time.monotonic() + self._reset_timeout
+        while not self._settled:  # the tf subscriptions have their own callback group: they keep coming
+            self._on_tick()
+            if self._settled or time.monotonic() > deadline:
+                break
+            time.sleep(_RESET_POLL_S)
+        if not self._settled:
+            response.success = False
+            response.message = (f"the robot was not seen at {self._node_id} within {self._reset_timeout:.1f} s "
+                                f"of the initialpose: {self._unsettled}")
+            self.get_logger().error(f"reset: {response.message}")
         return response
 
     def _tell_localisation(self) -> None:
@@ -92,20 +110,21 @@ class GraphLocalizer(TopologicalMapSource):
         try:
             robot = self._tf.lookup(self.map_frame, self._base_frame)
         except LookupError as error:
-            self._tf_problem = str(error)
+            self._unsettled = f"no tf {self.map_frame} -> {self._base_frame}: {error}"
             self._log_waiting(f"no tf {self.map_frame} -> {self._base_frame}: {error}")
             return
-        self._tf_problem = ""
         position = np.asarray(robot.translation, dtype=float)
         heading = r2r_heading(robot.yaw)
         if not self._settled:
             gap = planar_distance(robot.translation, tuple(self._graph.position(self._node_id)))
-            if gap <= self._radius:
+            turn = abs(math.remainder(heading - self._heading, 2.0 * math.pi))
+            if gap <= self._radius and (not self._told or turn <= _YAW_TOLERANCE):
                 self._settled = True
                 self._arrive(self._node_id, heading, position)
                 return
             if self._told:  # a reset or initial pose is under way: wait for it
-                self._log_waiting(f"waiting for the robot to reach {self._node_id} ({gap:.2f} m away)")
+                self._unsettled = f"robot {gap:.2f} m from it, turned {turn:.2f} rad from the yaw asked for"
+                self._log_waiting(f"waiting for the robot to reach {self._node_id}: {self._unsettled}")
                 return
         node = self._locate(robot.translation)
         if node and node != self._node_id:
