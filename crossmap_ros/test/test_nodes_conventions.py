@@ -134,16 +134,21 @@ def declared_defaults() -> dict[str, dict[str, object]]:
     import inspect
 
     declared: dict[str, dict[str, object]] = {}
-    for node, module_name in (("topo_map_server", "map_server"), ("navigator", "navigator"),
-                              ("speaker", "speaker")):
-        module = importlib.import_module(f"crossmap_ros.nodes.{module_name}")
-        calls = [call for call in ast.walk(ast.parse(inspect.getsource(module)))
-                 if isinstance(call, ast.Call) and getattr(call.func, "id", None) == "declare"
-                 and len(call.args) >= 3]
-        declared[node] = {
-            ast.literal_eval(call.args[1]):
-                eval(compile(ast.Expression(call.args[2]), module.__file__, "eval"), vars(module))  # noqa: S307
-            for call in calls}
+    # Both map sources are topo_map_server: the simulated robot (map_server) and graph_localizer,
+    # each on the shared part (topo_map); they are listed apart so neither hides the other.
+    for node, module_names in (("topo_map_server", ("topo_map", "map_server")), ("navigator", ("navigator",)),
+                               ("speaker", ("speaker",)), ("graph_localizer", ("topo_map", "graph_localizer")),
+                               ("waypoint_bridge", ("waypoint_bridge",)), ("robot_sim", ("robot_sim",))):
+        declared[node] = {}
+        for module_name in module_names:
+            module = importlib.import_module(f"crossmap_ros.nodes.{module_name}")
+            calls = [call for call in ast.walk(ast.parse(inspect.getsource(module)))
+                     if isinstance(call, ast.Call) and getattr(call.func, "id", None) in ("declare", "frame_parameter")
+                     and len(call.args) >= 3]
+            declared[node].update({
+                ast.literal_eval(call.args[1]):
+                    eval(compile(ast.Expression(call.args[2]), module.__file__, "eval"), vars(module))  # noqa: S307
+                for call in calls})
     return declared
 
 
@@ -174,6 +179,17 @@ def test_name_parameters_default_to_the_shared_relative_names() -> None:
     assert server["active_goal_topic"] == f"{names.NAVIGATOR}/{names.ACTIVE_GOAL}"
     assert speaker["path_topic"] == f"{names.NAVIGATOR}/{names.NAVIGATED_PATH}"
     assert speaker["service_name"] == names.DESCRIBE_PATH
+    bridge, sim = declared["waypoint_bridge"], declared["robot_sim"]
+    assert bridge["waypoint_topic"] == names.WAYPOINT
+    assert bridge["status_topic"] == navigator["waypoint_status_topic"] == names.WAYPOINT_STATUS
+    assert bridge["goal_topic"] == sim["goal_topic"] == names.GOAL_POSE
+    assert bridge["action_name"] == names.NAVIGATE_TO_POSE
+    frames = ("map_frame", "odom_frame", "base_frame", "global_frame")
+    for node in declared.values():  # REP 105 frame ids, the same default wherever declared
+        for frame, default in (("map_frame", "map"), ("global_frame", "map"), ("odom_frame", "odom"),
+                               ("base_frame", "base_link")):
+            assert node.get(frame, default) == default, (frame, node.get(frame))
+    assert sum(frame in node for node in declared.values() for frame in frames) >= 10
     spelled = [value for key, value in vars(names).items() if key.isupper() and isinstance(value, str)]
     assert len(spelled) >= 16 and not [value for value in spelled if value.startswith(("/", "~"))]  # relative
 
@@ -186,7 +202,8 @@ def test_names_live_only_in_the_names_module() -> None:
     from crossmap_ros.nodes import names
 
     spelled = {value for key, value in vars(names).items() if key.isupper() and isinstance(value, str)}
-    spelled -= {names.MAP_SERVER, names.NAVIGATOR, names.SPEAKER}
+    spelled -= {names.MAP_SERVER, names.NAVIGATOR, names.SPEAKER, names.WAYPOINT_BRIDGE, names.ROBOT_SIM}
+    spelled -= {names.ODOM}  # also REP 105's frame id "odom", a default of the odom_frame parameters
     nodes_dir = Path(names.__file__).parent
     for source in sorted(nodes_dir.glob("*.py")):
         if source.name == "names.py":

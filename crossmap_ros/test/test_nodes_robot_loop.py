@@ -1,7 +1,7 @@
 """The whole loop through poses and tf: instruction -> waypoints -> poses -> motion -> arrival -> next.
 
 graph_localizer (the map source following the robot through tf), robot_sim (a kinematic robot
-driving to goal_pose), waypoint_bridge (goal_pose mode) and the navigator run as processes, on a
+driving to goal_pose), waypoint_bridge (topic mode) and the navigator run as processes, on a
 tiny world whose features fit the shipped model, with no Nav2. The robot's own tf pose is checked
 against the nodes the navigator chose; a waypoint the robot cannot reach in time ends the run with
 the bridge's reason.
@@ -42,7 +42,7 @@ def stack(nodes, world, client, tmp_path_factory):  # type: ignore[no-untyped-de
     localizer = nodes.start("graph_localizer", {"world": str(world), "scan": SCAN, "start_node": "a",
                                                 "initial_pose_at_start": True, "arrival_radius_m": 0.3})
     sim = nodes.start("robot_sim", {"speed_mps": 4.0})
-    bridge = nodes.start("waypoint_bridge", {"mode": "goal_pose", "waypoint_timeout_s": 10.0,
+    bridge = nodes.start("waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
                                               "arrival_tolerance_m": TOLERANCE_M})
     assert wait_until(lambda: _pose_or_none(client) is not None, timeout_s=60), (
         localizer.log_text(), sim.log_text())
@@ -127,14 +127,14 @@ def test_a_waypoint_timeout_aborts_the_run_with_the_reason(nodes, client, stack)
     with the bridge's reason at once, not after the navigator's own arrival timeout."""
     Result = _result_type()
     _replace(nodes, stack, "sim", "robot_sim", {"speed_mps": 0.05})
-    _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "goal_pose", "waypoint_timeout_s": 1.5,
+    _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 1.5,
                                                          "arrival_tolerance_m": TOLERANCE_M})
     try:
         result, _feedback, log = _follow(nodes, client, stack, {"checkpoint": str(stack["walk"])},
                                          "walk down the corridor", 3)
     finally:
         _replace(nodes, stack, "sim", "robot_sim", {"speed_mps": 4.0})
-        _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "goal_pose", "waypoint_timeout_s": 10.0,
+        _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
                                                              "arrival_tolerance_m": TOLERANCE_M})
     assert result.reason == Result.REASON_ERROR and not result.success, result.message
     assert "waypoint timeout: not reached within 1.5 s; robot" in result.message, (result.message, log)
@@ -171,5 +171,5 @@ def test_nav2_mode_drives_through_navigate_to_pose(nodes, client, stack) -> None
         assert wait_until(lambda: _at(client, result.path[-1]) <= 0.05, timeout_s=5)
     finally:
         nav2_bridge.stop()
-        stack["bridge"] = nodes.start("waypoint_bridge", {"mode": "goal_pose", "waypoint_timeout_s": 10.0,
+        stack["bridge"] = nodes.start("waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
                                                           "arrival_tolerance_m": TOLERANCE_M})

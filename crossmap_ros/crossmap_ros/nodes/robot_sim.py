@@ -59,8 +59,9 @@ class RobotSim(Node):
         self._map_frame = frame_parameter(self, "map_frame", MAP_FRAME, "Global frame goals are given in (REP 105).")
         self._odom_frame = frame_parameter(self, "odom_frame", "odom", "Odometry frame (REP 105).")
         self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame (REP 105).")
-        start = [declare(self, f"start_{axis}", 0.0, f"Start {axis} in the map frame [m].", read_only=True,
-                         limits=(-1e6, 1e6)) for axis in "xyz"]
+        start = (declare(self, "start_x", 0.0, "Start x in the map frame [m].", read_only=True, limits=(-1e6, 1e6)),
+                 declare(self, "start_y", 0.0, "Start y in the map frame [m].", read_only=True, limits=(-1e6, 1e6)),
+                 declare(self, "start_z", 0.0, "Start z in the map frame [m].", read_only=True, limits=(-1e6, 1e6)))
         yaw = declare(self, "start_yaw", 0.0, "Start yaw [rad] (REP 103).", read_only=True,
                       limits=(-2.0 * math.pi, 2.0 * math.pi))
         goal_topic = declare(self, "goal_topic", names.GOAL_POSE, "PoseStamped goal input topic.", read_only=True)

@@ -3,7 +3,7 @@
 The navigator chooses graph nodes (`next_waypoint`, crossmap_interfaces/Waypoint); a robot's
 navigation stack takes poses. This node turns a waypoint into a geometry_msgs/PoseStamped in
 global_frame (the node's position, facing the yaw of the edge being driven) and
-- mode `goal_pose`: publishes it on `goal_pose` (RViz's goal tool, Nav2's bt_navigator, robot_sim)
+- mode `topic`: publishes it on `goal_pose` (RViz's goal tool, Nav2's bt_navigator, robot_sim)
   and decides arrival from tf: global_frame <- base_frame within arrival_tolerance_m on the
   ground plane;
 - mode `nav2`: sends it as a nav2_msgs/action/NavigateToPose goal and takes Nav2's result as the
@@ -42,7 +42,7 @@ from crossmap_ros.nodes.frames import Transform, planar_distance
 from crossmap_ros.nodes.text import for_log
 from crossmap_ros.nodes.tf import TfLookup, pose_msg
 
-MODES = ("goal_pose", "nav2")
+MODES = ("topic", "nav2")
 _TICK_S = 0.1  # arrival and timeout checks
 
 
@@ -73,7 +73,7 @@ class _Pending:
     handle: Any = None  # nav2: the accepted goal's handle
     server_wait_s: float = 0.0  # nav2: when the goal is sent at the latest (server still missing)
     sent: bool = False
-    gap: float = math.nan  # goal_pose: the robot's last distance to the pose
+    gap: float = math.nan  # topic mode: the robot's last distance to the pose
 
 
 class WaypointBridge(Node):
@@ -81,25 +81,25 @@ class WaypointBridge(Node):
 
     def __init__(self) -> None:
         super().__init__(names.WAYPOINT_BRIDGE)
-        self._mode = declare(self, "mode", "goal_pose", "How poses reach the robot: goal_pose (topic, arrival "
-                             "from tf) or nav2 (NavigateToPose action, arrival from Nav2's result).",
+        self._mode = declare(self, "mode", "topic", "How poses reach the robot: topic (PoseStamped on goal_topic, "
+                             "arrival from tf) or nav2 (NavigateToPose action, arrival from Nav2's result).",
                              read_only=True)
         if self._mode not in MODES:
             raise StartupError(f"waypoint_bridge: parameter 'mode' must be one of {', '.join(MODES)}, got "
                                f"{self._mode!r}")
         self._frame = frame_parameter(self, "global_frame", MAP_FRAME, "Frame of the poses sent (REP 105 map).")
-        self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame (goal_pose "
+        self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame (topic "
                                            "mode: arrival is looked up in tf).")
         self._timeout = declare(self, "waypoint_timeout_s", 60.0, "A waypoint not reached within this time "
                                 "FAILS (the goal is canceled) [s].", limits=(0.1, 3600.0))
-        self._tolerance = declare(self, "arrival_tolerance_m", 0.25, "goal_pose mode: arrived when the robot "
+        self._tolerance = declare(self, "arrival_tolerance_m", 0.25, "topic mode: arrived when the robot "
                                   "is this close to the pose on the ground plane [m].", limits=(0.001, 10.0))
         self._server_timeout = declare(self, "server_timeout_s", 5.0, "nav2 mode: wait this long for the "
                                        "NavigateToPose server before the waypoint FAILS [s].", limits=(0.1, 600.0))
         waypoint_topic = declare(self, "waypoint_topic", names.WAYPOINT, "Waypoint input topic.", read_only=True)
         status_topic = declare(self, "status_topic", names.WAYPOINT_STATUS, "WaypointStatus output topic.",
                                read_only=True)
-        goal_topic = declare(self, "goal_topic", names.GOAL_POSE, "goal_pose mode: PoseStamped output topic.",
+        goal_topic = declare(self, "goal_topic", names.GOAL_POSE, "topic mode: PoseStamped output topic.",
                              read_only=True)
         action_name = declare(self, "action_name", names.NAVIGATE_TO_POSE, "nav2 mode: NavigateToPose action.",
                               read_only=True)
@@ -119,7 +119,7 @@ class WaypointBridge(Node):
                 raise StartupError(
                     f"waypoint_bridge: mode 'nav2' needs the nav2_msgs package (nav2_msgs/action/NavigateToPose), "
                     f"which is not importable here ({error}); source a ROS 2 Jazzy install with Nav2 "
-                    "(apt install ros-jazzy-nav2-msgs) or use mode:=goal_pose") from None
+                    "(apt install ros-jazzy-nav2-msgs) or use mode:=topic") from None
             from rclpy.action import ActionClient
 
             self._nav2 = ActionClient(self, self._action_type, action_name)
