@@ -40,7 +40,8 @@ def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def stack(nodes, world, client, tmp_path_factory):  # type: ignore[no-untyped-def]
     """The robot side (map source, kinematic robot, bridge), started once; navigators per test."""
     localizer = nodes.start("graph_localizer", {"world": str(world), "scan": SCAN, "start_node": "a",
-                                                "initial_pose_at_start": True, "arrival_radius_m": 0.3})
+                                                "initial_pose_at_start": True, "arrival_radius_m": 0.3,
+                                                "use_height": True})
     sim = nodes.start("robot_sim", {"speed_mps": 4.0})
     bridge = nodes.start("waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
                                               "arrival_tolerance_m": TOLERANCE_M})

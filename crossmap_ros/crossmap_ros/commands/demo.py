@@ -4,7 +4,9 @@
 2. the model is the shipped one (crossmap_ros/models/embedded, model/shipped.py); with --retrain
    (or when no model is shipped) a demo CMT + CrossMap Speaker is trained by DBT into the cache
    if absent (time-boxed);
-3. map_server, navigator and speaker start as three separate processes;
+3. map_server, navigator and speaker start as separate processes; with --robot sim the robot is
+   driven through poses and tf instead (graph_localizer, waypoint_bridge and the kinematic
+   robot_sim replace map_server's simulated robot: the loop a real robot with Nav2 runs);
 4. N val_unseen instructions (default 5, picked by PICK_RULE) are sent through the
    FollowInstruction action: each step, the outcome (success = final node within 3 m of the goal,
    NE) and the speaker's description of the driven path beside the original instruction are
@@ -29,6 +31,7 @@ from typing import Any
 from crossmap_ros.eval.success import SUCCESS_DISTANCE
 
 DEMO_EPISODES = 5
+SIM_SPEED_MPS = 3.0  # --robot sim: fast enough for a quick demo, slow enough to see it drive in RViz
 PICK_RULE = "the first instruction of the first val_unseen episode of each house, houses in file order"
 
 
@@ -47,6 +50,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--train-minutes", type=float, default=8.0,
                         help="with --retrain: time box of the demo model's training loop (first run only)")
     parser.add_argument("--device", default="cpu", help="torch device of the nodes and the training")
+    parser.add_argument("--robot", choices=("waypoint", "sim"), default="waypoint",
+                        help="waypoint: map_server's simulated robot moves along each edge itself; sim: each "
+                             "waypoint becomes a goal_pose that the kinematic robot_sim drives to, arrival by tf")
+    parser.add_argument("--speed", type=float, default=SIM_SPEED_MPS,
+                        help="with --robot sim: robot_sim's driving speed [m/s]")
     parser.set_defaults(func=run)
 
 
@@ -82,7 +90,7 @@ def _run(args: argparse.Namespace) -> int:
     episodes = _pick_episodes(world, args.episodes)
     print(f"[demo] {len(episodes)} instructions: {PICK_RULE}")
     print(f"[demo] nodes starting (logs in {out / 'logs'})", flush=True)
-    runs = _run_nodes(world_dir, cmt_dir, speaker_dir, episodes, world, out, args.device)
+    runs = _run_nodes(world_dir, cmt_dir, speaker_dir, episodes, world, out, args.device, args.robot, args.speed)
     png = _draw(world_dir, world, runs, out / "trajectories.png")
     print(f"\n{_overall(runs)}\n[demo] trajectories over the house plans: {png}")
     print(f"[demo] done in {time.monotonic() - started:.0f} s")
@@ -224,9 +232,9 @@ def _pick_episodes(world: Any, count: int) -> list[Any]:
 
 # -- the ROS part --------------------------------------------------------------------------------
 def _run_nodes(world_dir: Path, cmt_dir: Path, speaker_dir: Path, episodes: Sequence[Any], world: Any,
-               out: Path, device: str) -> list[dict[str, Any]]:
+               out: Path, device: str, robot: str = "waypoint", speed: float = SIM_SPEED_MPS) -> list[dict[str, Any]]:
     from crossmap_ros.nodes.client import CrossMapClient, ServerUnavailable
-    from crossmap_ros.nodes.launching import NodeProcess
+    from crossmap_ros.nodes.launching import NodeProcess, robot_nodes
 
     logs = out / "logs"
     logs.mkdir(exist_ok=True)
@@ -234,11 +242,14 @@ def _run_nodes(world_dir: Path, cmt_dir: Path, speaker_dir: Path, episodes: Sequ
     params_file = config if config.is_file() else None
     first = episodes[0]
     common = {"world": str(world_dir), "checkpoint": str(cmt_dir), "device": device}
-    specs = {
-        "map_server": {**common, "scan": first.scan, "start_node": first.path[0]},
-        "navigator": common,
-        "speaker": {**common, "speaker_checkpoint": str(speaker_dir)},
+    extra = {
+        "map_server": {"scan": first.scan, "start_node": first.path[0]},
+        "graph_localizer": {"scan": first.scan, "start_node": first.path[0]},
+        "robot_sim": {"speed_mps": speed},
+        "speaker": {"speaker_checkpoint": str(speaker_dir)},
     }
+    specs = {name: {**common, **mode, **extra.get(name, {})} for name, mode in robot_nodes(robot)}
+    print(f"[demo] robot: {robot} ({', '.join(specs)})", flush=True)
     processes = [NodeProcess(name, params, params_file, log_path=logs / f"{name}.log")
                  for name, params in specs.items()]
     try:
@@ -311,6 +322,11 @@ def _run_episode(client: Any, world: Any, episode: Any, number: int) -> dict[str
     success = error < SUCCESS_DISTANCE
     print(f"  outcome: {'SUCCESS' if success else 'failure'} | NE {error:.2f} m | "
           f"{len(path) - 1} moves, {result.path_length:.1f} m | ended: {result.message}")
+    if result.final_pose.header.frame_id:
+        p = result.final_pose.pose.position
+        print(f"  robot  : stopped at ({p.x:.2f}, {p.y:.2f}) in {result.final_pose.header.frame_id}, "
+              f"{result.distance_to_stop_node:.2f} m from {result.stop_node_id[:8]}, drove "
+              f"{result.distance_driven:.1f} m (pose from {result.pose_source})")
     if result.unknown_words:
         print(f"  not understood (rephrase): {', '.join(result.unknown_words)}")
     description = client.describe_path([])

@@ -2,10 +2,12 @@
 
 Where the robot is driven by its own navigation (Nav2 on a real robot, or robot_sim), this node
 follows it through tf instead of moving it: it looks up `map_frame` <- `base_frame` at rate_hz
-and says the robot is at a node once the robot is within arrival_radius_m of it on the ground
-plane (Nav2's goal checker measures the same way). It then publishes that node's panorama, so
-the navigator's next step runs. Candidates are the robot's node and its neighbours first (so
-nodes stacked on two floors are not confused), then any node of the scan.
+and says the robot is at a node once the robot is within arrival_radius_m of it: on the ground
+plane (Nav2's goal checker measures the same way; a 2-D map is one floor), or in 3-D with
+use_height for a robot whose tf carries the graph's heights (robot_sim's does; nodes stacked
+on a staircase are told apart only so). It then publishes that node's panorama, so the
+navigator's next step runs. Candidates are the robot's node and its neighbours first, then any
+node of the scan.
 
 A reset (`~/reset`, and the start with initial_pose_at_start) publishes the node's pose on
 `initialpose`: robot_sim teleports there; on a real robot AMCL re-localises there. Until the
@@ -45,6 +47,10 @@ class GraphLocalizer(TopologicalMapSource):
         self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame (REP 105).")
         self._radius = declare(self, "arrival_radius_m", 0.5, "The robot is at a node when it is this close to "
                                "it on the ground plane [m].", read_only=True, limits=(0.01, 10.0))
+        self._use_height = declare(
+            self, "use_height", False, "Measure the distance to a node in 3-D: true for a robot whose tf "
+            "carries the graph's heights (robot_sim, multi-floor worlds); false: on the ground plane (a 2-D "
+            "map of one floor, whatever height the graph's nodes have).", read_only=True)
         rate = declare(self, "rate_hz", 10.0, "How often the robot is looked up in tf [Hz].", read_only=True,
                        limits=(0.1, 100.0))
         self._initial_pose_at_start = declare(
@@ -116,7 +122,7 @@ class GraphLocalizer(TopologicalMapSource):
         position = np.asarray(robot.translation, dtype=float)
         heading = r2r_heading(robot.yaw)
         if not self._settled:
-            gap = planar_distance(robot.translation, tuple(self._graph.position(self._node_id)))
+            gap = self._gap(robot.translation, self._node_id)
             turn = abs(math.remainder(heading - self._heading, 2.0 * math.pi))
             if gap <= self._radius and (not self._told or turn <= _YAW_TOLERANCE):
                 self._settled = True
@@ -135,11 +141,16 @@ class GraphLocalizer(TopologicalMapSource):
         """The node the robot is at now ("" when none): the robot's node and its neighbours first."""
         graph = self._graph
         for candidates in ([self._node_id, *graph.neighbors(self._node_id)], graph.nodes):
-            gaps = [(planar_distance(where, tuple(graph.position(n))), n) for n in candidates]
+            gaps = [(self._gap(where, n), n) for n in candidates]
             gap, node = min(gaps)
             if gap <= self._radius:
                 return node
         return ""
+
+    def _gap(self, where: tuple[float, float, float], node: str) -> float:
+        """How far the robot is from `node` [m], as use_height says."""
+        there = tuple(float(v) for v in self._graph.position(node))
+        return math.dist(where, there) if self._use_height else planar_distance(where, there)
 
     def _log_waiting(self, message: str) -> None:
         now = self._now_s()

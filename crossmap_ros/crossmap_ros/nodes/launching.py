@@ -74,6 +74,45 @@ def launch_problems(world: str, checkpoint: str) -> list[str]:
     return problems
 
 
+ROBOT_MODES = {
+    "waypoint": "map_server's simulated robot drives each waypoint itself (instantly, or at speed_mps)",
+    "sim": "poses and tf: graph_localizer + waypoint_bridge (topic) + robot_sim, a kinematic robot",
+    "nav2": "a robot with Nav2: graph_localizer + waypoint_bridge (nav2); tf and motion are the robot's",
+}
+ROBOT_ARRIVAL_TIMEOUT_S = 90.0
+"""The navigator's arrival_timeout_s where a bridge drives: longer than the bridge's own waypoint
+timeout (60 s), so a waypoint that cannot be reached ends the run with the bridge's reason."""
+
+
+def robot_problems(robot: str) -> list[str]:
+    """Why `robot:=` cannot work here (empty when it can), checked before any node starts."""
+    if robot not in ROBOT_MODES:
+        return [f"robot:={robot} is not one of {', '.join(ROBOT_MODES)}"]
+    if robot == "nav2":
+        import importlib.util
+
+        if importlib.util.find_spec("nav2_msgs") is None:
+            return ["robot:=nav2 needs the nav2_msgs package (nav2_msgs/action/NavigateToPose), which is not "
+                    "importable here: source a ROS 2 Jazzy install with Nav2 (apt install ros-jazzy-nav2-msgs), "
+                    "or use robot:=sim"]
+    return []
+
+
+def robot_nodes(robot: str) -> list[tuple[str, dict[str, ParamValue]]]:
+    """(node module, its parameters for this robot mode) of every node the mode starts, the
+    navigator and the speaker included, in start order (the map source first)."""
+    if robot == "waypoint":
+        return [("map_server", {}), ("navigator", {}), ("speaker", {})]
+    driven = {"arrival_timeout_s": ROBOT_ARRIVAL_TIMEOUT_S}
+    if robot == "sim":
+        return [("graph_localizer", {"initial_pose_at_start": True, "use_height": True}), ("robot_sim", {}),
+                ("waypoint_bridge", {"mode": "topic"}), ("navigator", driven), ("speaker", {})]
+    if robot == "nav2":
+        return [("graph_localizer", {}), ("waypoint_bridge", {"mode": "nav2"}), ("navigator", driven),
+                ("speaker", {})]
+    raise ValueError(robot_problems(robot)[0])
+
+
 class NodeProcess:
     """One node in its own process group; `stop()` is idempotent and safe after a crash."""
 

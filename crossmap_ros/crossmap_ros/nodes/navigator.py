@@ -93,6 +93,7 @@ MAX_LIVE_GOALS = 16  # goals accepted and not yet ended; more are REJECTED "over
 # 900 s, kept every goal of a quarter hour (about 3.6 KB each: +0.35 MiB per 100 goals in the
 # soak); clients ask for the result as soon as the goal is accepted, so a minute is plenty.
 _RESULT_KEPT_S = 60
+_PLACED_S = 5.0  # after waypoint_bridge's ARRIVED, the longest wait for the map source's panorama
 _ODOMETER_S = 0.1  # how often a run samples the robot's tf pose for the distance driven
 
 
@@ -132,7 +133,8 @@ class _Run:
     start_heading: float = 0.0  # robot heading at the first node [rad]
     unknown_words: tuple[str, ...] = ()  # what the model's lexicon could not place (model/lexicon.py)
     target: str = ""  # the node of the waypoint being driven to
-    arrived: str = ""  # the last node waypoint_bridge reported ARRIVED for this run
+    arrived: str = ""  # the node of the waypoint being driven once waypoint_bridge reported it ARRIVED
+    arrived_s: float = 0.0  # when (monotonic)
     bridged: bool = False  # a waypoint_bridge reported on this run's waypoints
     failure: str = ""  # why waypoint_bridge FAILED the waypoint being driven
     driven: float = 0.0  # metres the robot moved, from tf
@@ -540,7 +542,7 @@ class Navigator(Node):
         target = edge.target_id
         with self._lock:
             seen = self._panos.count
-            run.target, run.failure = target, ""
+            run.target, run.failure, run.arrived = target, "", ""
         self._waypoint_pub.publish(self._waypoint(run, edge))
         deadline = time.monotonic() + self._arrival_timeout
         problem = (f"no panorama from node {target} within {self._arrival_timeout:.1f} s of its waypoint "
@@ -562,6 +564,11 @@ class Navigator(Node):
             while (pano := self._panos.newer(node_id, after)) is None:
                 if run.failure:  # waypoint_bridge gave up on the waypoint: its reason, not a timeout
                     raise _RunEnded(Result.REASON_ERROR, run.failure)
+                if run.arrived == node_id and time.monotonic() - run.arrived_s > _PLACED_S:
+                    raise _RunEnded(Result.REASON_ERROR, (
+                        f"the robot reached waypoint {node_id} (waypoint_bridge) but the map source did not place "
+                        f"it there within {_PLACED_S:.0f} s (it has the robot at "
+                        f"{self._panos.map_node or self._panos.latest_node or 'no node'})"))
                 if interruptible:
                     self._check_interrupts(run)
                 if self._closing:
@@ -654,7 +661,7 @@ class Navigator(Node):
                 return
             run.bridged = True
             if msg.status == WaypointStatus.ARRIVED:
-                run.arrived = msg.node_id
+                run.arrived, run.arrived_s = msg.node_id, time.monotonic()
             elif msg.status == WaypointStatus.FAILED:
                 run.failure = cut(msg.message) or f"waypoint {for_log(msg.node_id)} failed"
             self._lock.notify_all()
