@@ -119,7 +119,12 @@ class MapServer(TopologicalMapSource):
         self._motion = _Motion(self._node_id, msg.node_id, heading, self._now_s(), distance / self._speed, msg.goal_id)
 
     def _on_motion_tick(self) -> None:
-        self._move()
+        if self._motion is not None:
+            self._move()  # sends tf with the new pose
+        else:
+            self._send_tf()  # a robot standing still still has a pose in tf (late listeners get it)
+
+    def _send_tf(self) -> None:
         self._tf.send([(self._odom_frame, self._base_frame, self._robot)])
 
     def _move(self) -> None:
@@ -173,6 +178,8 @@ class MapServer(TopologicalMapSource):
 
     def _publish_pose(self, position: np.ndarray, heading: float) -> None:
         self._robot = node_transform(position, heading)
+        if hasattr(self, "_tf"):  # tf before the panorama: the robot is there when the navigator hears of it
+            self._send_tf()
         super()._publish_pose(position, heading)
 
 

@@ -94,6 +94,7 @@ MAX_LIVE_GOALS = 16  # goals accepted and not yet ended; more are REJECTED "over
 # soak); clients ask for the result as soon as the goal is accepted, so a minute is plenty.
 _RESULT_KEPT_S = 60
 _PLACED_S = 5.0  # after waypoint_bridge's ARRIVED, the longest wait for the map source's panorama
+_STILL_S, _STILL_M = 0.15, 0.01  # STOP: the robot stands still once tf moves it at most this far in this time
 _ODOMETER_S = 0.1  # how often a run samples the robot's tf pose for the distance driven
 
 
@@ -639,11 +640,14 @@ class Navigator(Node):
         return run.driven if run.last_xyz is not None else run.length
 
     def _on_odometer(self) -> None:
-        """While a run is active, add up how far the robot's tf pose moved."""
         with self._lock:
             run = self._active
-        if run is None:
-            return
+        if run is not None:
+            self._odometer(run)
+
+    def _odometer(self, run: _Run) -> None:
+        """Add up how far the robot's tf pose moved: sampled every _ODOMETER_S while the run is active
+        and at every step (a robot that jumps from node to node moves between two samples)."""
         pose, _source = self._robot_pose()
         if pose is None:
             return
@@ -668,7 +672,8 @@ class Navigator(Node):
 
     def _wait_stopped(self, run: _Run) -> None:
         """On STOP, wait (up to the arrival timeout) until waypoint_bridge says the robot reached the
-        last waypoint, so success is judged where the robot stopped, not where it entered the node."""
+        last waypoint, then until tf shows it standing still, so success is judged where the robot
+        stopped, not where it entered the node or where a lagging tf still has it."""
         deadline = time.monotonic() + self._arrival_timeout
         with self._lock:
             while run.bridged and run.target and run.arrived != run.target and not run.failure:
@@ -676,11 +681,20 @@ class Navigator(Node):
                 if remaining <= 0 or self._closing:
                     return
                 self._lock.wait(min(remaining, _POLL_S))
+        previous, _source = self._robot_pose()
+        while previous is not None and time.monotonic() < deadline and not self._closing:
+            time.sleep(_STILL_S)
+            pose, _source = self._robot_pose()
+            if pose is None or math.dist(pose.translation, previous.translation) <= _STILL_M:
+                return
+            previous = pose
 
     def _judged(self, run: _Run, reason: int, message: str) -> Any:
         """The run's result: success only when the policy chose STOP and the robot stopped within
         SUCCESS_DISTANCE of that node (by tf; by the map source's node position where tf is missing)."""
         stop_node = run.path[-1] if run.path else ""
+        if stop_node:
+            self._odometer(run)
         pose, source = self._robot_pose()
         if pose is None and stop_node:
             node = self._robot_position
@@ -712,6 +726,7 @@ class Navigator(Node):
         self.get_logger().info(f"[{run.goal_id}] step {step}: at {current} -> {nxt or 'STOP'} (p={probability:.2f})")
         self._marker_pub.publish(instruction_marker(run.instruction, self._robot_position,
                                                     self.get_clock().now().to_msg(), self._map_frame))
+        self._odometer(run)
         if run.goal_handle is not None:
             pose, _source = self._robot_pose()
             run.goal_handle.publish_feedback(FollowInstruction.Feedback(
