@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import time
 from pathlib import Path
 
 import pytest
@@ -174,3 +175,24 @@ def test_nav2_mode_drives_through_navigate_to_pose(nodes, client, stack) -> None
         nav2_bridge.stop()
         stack["bridge"] = nodes.start("waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
                                                           "arrival_tolerance_m": TOLERANCE_M})
+
+
+@pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is None,
+                    reason="nav2_msgs is not importable (the Jazzy PyPI wheels lack it; a stock Jazzy install has it)")
+def test_a_nav2_waypoint_timeout_cancels_the_goal_and_aborts_the_run(nodes, client, stack) -> None:
+    Result = _result_type()
+    _replace(nodes, stack, "sim", "robot_sim", {"speed_mps": 0.05})
+    _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "nav2", "waypoint_timeout_s": 1.5})
+    try:
+        result, _feedback, log = _follow(nodes, client, stack, {"checkpoint": str(stack["walk"])},
+                                         "walk down the corridor", 3)
+        assert result.reason == Result.REASON_ERROR, (result.message, log)
+        assert "waypoint timeout: not reached within 1.5 s" in result.message
+        # the bridge canceled the NavigateToPose goal: the robot stands still short of b
+        before = client.robot_pose().translation
+        time.sleep(0.5)
+        assert client.robot_pose().translation == before and 0.05 < _at(client, "a") < 0.5
+    finally:
+        _replace(nodes, stack, "sim", "robot_sim", {"speed_mps": 4.0})
+        _replace(nodes, stack, "bridge", "waypoint_bridge", {"mode": "topic", "waypoint_timeout_s": 10.0,
+                                                             "arrival_tolerance_m": TOLERANCE_M})
