@@ -151,6 +151,23 @@ def _replace(nodes, stack, key: str, name: str, params: dict) -> None:  # type: 
     stack[key] = nodes.start(name, params)
 
 
+def test_a_reset_with_no_robot_to_follow_fails_saying_why(nodes, world) -> None:
+    """graph_localizer following a robot nobody publishes (tf is global: the stack's robot_sim may
+    be running, so the frame is one of its own): the reset answers false after reset_timeout_s."""
+    from crossmap_ros.nodes.client import CrossMapClient
+
+    lonely = nodes.start("graph_localizer", {"world": str(world), "scan": SCAN, "reset_timeout_s": 0.5,
+                                             "base_frame": "lonely_base_link"}, namespace="/lonely")
+    with CrossMapClient("lonely_client", namespace="/lonely") as alone:
+        response = alone.reset_robot("b", SCAN, timeout_s=30)
+    assert not response.success, lonely.log_text()
+    # which frame is missing depends on whether robot_sim's /tf has been discovered yet
+    assert response.message.startswith("the robot was not seen at b within 0.5 s of the initialpose: "
+                                       "no tf map -> lonely_base_link: frame '"), response.message
+    assert "' has not been published" in response.message
+    lonely.stop()
+
+
 @pytest.mark.skipif(importlib.util.find_spec("nav2_msgs") is not None, reason="nav2_msgs is installed here")
 def test_nav2_mode_refuses_to_start_without_nav2_msgs(nodes) -> None:
     bridge = nodes.start("waypoint_bridge", {"mode": "nav2"})
