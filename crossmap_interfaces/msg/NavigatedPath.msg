@@ -7,4 +7,4 @@ string instruction                 # the instruction as received
 string[] path                      # visited node ids, start first
 float64 start_yaw                  # [rad] robot yaw at the first node, map frame (REP 103)
 uint8 reason                       # FollowInstruction.Result REASON_* code
-bool success                       # true when ended by STOP
+bool success                       # FollowInstruction.Result.success: STOP, and the robot within the success radius

@@ -71,8 +71,10 @@ def _nodes(context: LaunchContext) -> list[Node]:
         for executable, mode_params in robot_nodes(value["robot"])
     ]
     if value["rviz"].lower() in ("true", "1", "yes"):
+        # RViz's tf listener takes the absolute /tf; the stack's tf is the namespace's (nodes/tf.py)
+        tf = [("/" + topic, topic) for topic in (names.TF, names.TF_STATIC)]
         nodes.append(Node(package="rviz2", executable="rviz2", namespace=value["namespace"], output="screen",
-                          arguments=["-d", str(SHARE / "config" / "crossmap.rviz")]))
+                          arguments=["-d", str(SHARE / "config" / "crossmap.rviz")], remappings=tf))
     return nodes
 
 

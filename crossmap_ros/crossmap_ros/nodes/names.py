@@ -26,7 +26,10 @@ GOAL_POSE = "goal_pose"  # geometry_msgs/PoseStamped: RViz's goal tool, Nav2's b
 NAVIGATE_TO_POSE = "navigate_to_pose"  # nav2_msgs/action/NavigateToPose
 INITIAL_POSE = "initialpose"  # geometry_msgs/PoseWithCovarianceStamped: AMCL's (the simulator teleports)
 ODOM = "odom"  # nav_msgs/Odometry
-# tf's /tf and /tf_static are absolute, as in tf2_ros (nodes/tf.py).
+# tf, relative like every other name: in the root namespace exactly tf2's /tf and /tf_static; in a
+# namespace the robot's own (/robot1/tf), as Nav2's multi-robot launches remap them (nodes/tf.py).
+TF = "tf"
+TF_STATIC = "tf_static"
 
 # Private to the map server.
 ADJACENT_EDGES = "get_adjacent_edges"  # service

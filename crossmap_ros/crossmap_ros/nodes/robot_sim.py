@@ -148,7 +148,8 @@ class RobotSim(Node):
     # -- motion ------------------------------------------------------------------------------------
     def _on_tick(self) -> None:
         with self._lock:
-            arrived, speed = self._step(self._dt), self._speed if self._goal is not None else 0.0
+            arrived = self._step(self._dt)
+            speed = self._speed if self._goal is not None else 0.0
             pose = self._pose
         if arrived is not None:
             self._end(arrived, "arrived")

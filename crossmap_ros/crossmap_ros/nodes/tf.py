@@ -1,14 +1,16 @@
 """tf on the wire: broadcasting transforms and looking the robot up, with or without tf2_ros.
 
-The topics, message type and QoS are tf2's own (`/tf`: keep-last 100, volatile; `/tf_static`:
-transient local, one message holding every static transform of a publisher), so `tf2_echo`,
-RViz and Nav2 read what these nodes publish and these nodes read what a real robot publishes.
-Like tf2_ros, the topic names are absolute; a namespaced robot remaps them (`-r /tf:=tf`).
+The message type and QoS are tf2's own (`tf`: keep-last 100, volatile; `tf_static`: transient
+local, one message holding every static transform of a publisher), so `tf2_echo`, RViz and Nav2
+read what these nodes publish and these nodes read what a real robot publishes. The topic names
+are relative (names.TF): in the root namespace they are tf2's `/tf` and `/tf_static`; in a
+namespace they are the robot's own, so two robots in one domain do not mix their frames (tf2
+tools there need `-r /tf:=tf -r /tf_static:=tf_static`, as in Nav2's multi-robot launches).
 
-Lookups use tf2_ros's Buffer when tf2_ros is importable (a stock Jazzy install). The Jazzy PyPI
-wheels carry no tf2_ros, so elsewhere `frames.FrameTree` answers: the newest transform of each
-frame, chained. That is what "where is base_link in map now" needs; a lookup at a past time is
-not offered by either path here.
+Lookups use tf2_ros's Buffer when tf2_ros is importable (a stock Jazzy install), fed from these
+subscriptions (tf2_ros's own listener would take the absolute /tf). The Jazzy PyPI wheels carry no
+tf2_ros, so elsewhere `frames.FrameTree` answers: the newest transform of each frame, chained.
+That is what "where is base_link in map now" needs; a lookup at a past time is not offered here.
 """
 
 from __future__ import annotations
@@ -24,11 +26,10 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from crossmap_ros.nodes import names
 from crossmap_ros.nodes.common import StartupError
 from crossmap_ros.nodes.frames import FrameTree, Transform, normalized
 
-TF_TOPIC = "/tf"
-TF_STATIC_TOPIC = "/tf_static"
 TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.VOLATILE)
 TF_STATIC_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -90,8 +91,8 @@ class TfBroadcaster:
     def __init__(self, node: Node) -> None:
         message = tf_message_type()
         self._node, self._message = node, message
-        self._pub = node.create_publisher(message, TF_TOPIC, TF_QOS)
-        self._static_pub = node.create_publisher(message, TF_STATIC_TOPIC, TF_STATIC_PUB_QOS)
+        self._pub = node.create_publisher(message, names.TF, TF_QOS)
+        self._static_pub = node.create_publisher(message, names.TF_STATIC, TF_STATIC_PUB_QOS)
         self._static: dict[str, TransformStamped] = {}
 
     def send(self, transforms: Iterable[tuple[str, str, Transform]]) -> None:
@@ -108,28 +109,31 @@ class TfLookup:
 
     def __init__(self, node: Node) -> None:
         self._lock = threading.Lock()
+        self._node = node
         self._buffer: Any = None
         try:
             import tf2_ros  # a stock Jazzy install
 
             self._buffer = tf2_ros.Buffer(node=node)
-            self._listener = tf2_ros.TransformListener(self._buffer, node, spin_thread=False)
             self.backend = "tf2_ros"
-            return
         except ImportError:
-            pass
+            self._tree = FrameTree()
+            self.backend = "crossmap frame tree (tf2_ros not importable)"
         message = tf_message_type()
-        self._tree = FrameTree()
         group = ReentrantCallbackGroup()
-        node.create_subscription(message, TF_TOPIC, self._on_tf, TF_QOS, callback_group=group)
-        node.create_subscription(message, TF_STATIC_TOPIC, self._on_tf, TF_STATIC_SUB_QOS, callback_group=group)
-        self._node = node
-        self.backend = "crossmap frame tree (tf2_ros not importable)"
+        node.create_subscription(message, names.TF, lambda msg: self._on_tf(msg, False), TF_QOS,
+                                 callback_group=group)
+        node.create_subscription(message, names.TF_STATIC, lambda msg: self._on_tf(msg, True), TF_STATIC_SUB_QOS,
+                                 callback_group=group)
 
-    def _on_tf(self, msg: Any) -> None:
+    def _on_tf(self, msg: Any, static: bool) -> None:
         for item in msg.transforms:
             try:
                 transform = from_msg(item)
+                if self._buffer is not None:
+                    add = self._buffer.set_transform_static if static else self._buffer.set_transform
+                    add(item, "crossmap")
+                    continue
                 with self._lock:
                     self._tree.set(item.header.frame_id, item.child_frame_id, transform)
             except ValueError as error:
