@@ -136,9 +136,10 @@ def declared_defaults() -> dict[str, dict[str, object]]:
     declared: dict[str, dict[str, object]] = {}
     # Both map sources are topo_map_server: the simulated robot (map_server) and graph_localizer,
     # each on the shared part (topo_map); they are listed apart so neither hides the other.
-    for node, module_names in (("topo_map_server", ("topo_map", "map_server")), ("navigator", ("navigator",)),
-                               ("speaker", ("speaker",)), ("graph_localizer", ("topo_map", "graph_localizer")),
-                               ("waypoint_bridge", ("waypoint_bridge",)), ("robot_sim", ("robot_sim",))):
+    for node, module_names in (("topo_map_server", ("topo_map", "map_server", "goal_guard")),
+                               ("navigator", ("navigator",)), ("speaker", ("speaker",)),
+                               ("graph_localizer", ("topo_map", "graph_localizer")),
+                               ("waypoint_bridge", ("waypoint_bridge", "goal_guard")), ("robot_sim", ("robot_sim",))):
         declared[node] = {}
         for module_name in module_names:
             module = importlib.import_module(f"crossmap_ros.nodes.{module_name}")
@@ -180,7 +181,7 @@ def test_name_parameters_default_to_the_shared_relative_names() -> None:
     assert speaker["path_topic"] == f"{names.NAVIGATOR}/{names.NAVIGATED_PATH}"
     assert speaker["service_name"] == names.DESCRIBE_PATH
     bridge, sim = declared["waypoint_bridge"], declared["robot_sim"]
-    assert bridge["waypoint_topic"] == names.WAYPOINT
+    assert bridge["waypoint_topic"] == names.WAYPOINT and bridge["active_goal_topic"] == server["active_goal_topic"]
     assert bridge["status_topic"] == navigator["waypoint_status_topic"] == names.WAYPOINT_STATUS
     assert bridge["goal_topic"] == sim["goal_topic"] == names.GOAL_POSE
     assert bridge["action_name"] == names.NAVIGATE_TO_POSE

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import time
+import uuid
 from pathlib import Path
 
 import pytest
@@ -122,6 +123,25 @@ def test_every_move_goes_through_a_pose_and_the_robot_drives_it(nodes, client, s
         p = f.robot_pose.pose.position
         node = POSITIONS[f.current_node_id]
         assert math.hypot(p.x - node[0], p.y - node[1]) <= 0.3 + 1e-6  # within the localizer's radius
+
+
+def test_the_bridge_takes_only_the_running_goals_waypoints(nodes, client, stack) -> None:
+    """A waypoint without a goal id (map_server teleoperation) or of a goal that is not running
+    moves nothing: the robot stays, and the bridge logs why."""
+    assert client.reset_robot("a", SCAN, yaw=math.pi / 2).success
+    from crossmap_interfaces.msg import Waypoint
+    from geometry_msgs.msg import Point
+
+    client.publish_waypoint("b")
+    spoofed = client.node.create_publisher(Waypoint, "next_waypoint", 10)
+    assert wait_until(lambda: spoofed.get_subscription_count() > 0)
+    spoofed.publish(Waypoint(node_id="b", position=Point(x=0.0, y=2.0, z=1.5), goal_id=str(uuid.uuid4())))
+    bridge = stack["bridge"]
+    assert wait_until(lambda: "is not the active goal (no goal is active)" in bridge.log_text()), bridge.log_text()
+    assert "a waypoint without a goal id is teleoperation" in bridge.log_text()
+    time.sleep(0.5)
+    assert _at(client, "a") < 0.01  # the robot did not move
+    client.node.destroy_publisher(spoofed)
 
 
 def test_a_waypoint_timeout_aborts_the_run_with_the_reason(nodes, client, stack) -> None:

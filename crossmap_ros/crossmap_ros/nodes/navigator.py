@@ -12,6 +12,12 @@ with features within +-feature_limit; arrival only once the map server
 says the robot is there. It announces the goal it drives on ~/active_goal, and the map server
 takes only that goal's waypoints while it runs.
 
+Where a waypoint_bridge drives the robot (docs/ROBOT.md), its WaypointStatus FAILED for the
+waypoint being driven ends the run at once with the bridge's reason. Success is judged from tf
+(map_frame <- base_frame): a run succeeds only when the policy chose STOP and the robot, once it
+stopped, is within the R2R success radius of that node; result and feedback carry the pose and
+the distance driven.
+
 Runs execute one at a time on a worker thread owned by this node (the policy is not thread-safe
 and a step blocks on service answers that the executor's threads deliver).
 
@@ -745,7 +751,11 @@ class Navigator(Node):
             if run.finished:
                 return
             run.finished = True
-        result = self._judged(run, reason, message)
+        try:
+            result = self._judged(run, reason, message)
+        except Exception as error:  # a goal left waiting would never get its result
+            result = Result(success=False, reason=reason, message=f"{message}; not judged: {error!r}",
+                            path=list(run.path), path_length=run.length, unknown_words=_shown(run.unknown_words))
         run.result = result
         try:
             self._publish_outcome(run, reason, result.message, result)

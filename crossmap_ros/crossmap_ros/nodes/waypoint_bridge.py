@@ -9,7 +9,9 @@ global_frame (the node's position, facing the yaw of the edge being driven) and
 - mode `nav2`: sends it as a nav2_msgs/action/NavigateToPose goal and takes Nav2's result as the
   arrival (nav2_msgs must be importable: a stock Jazzy install has it, the PyPI wheels do not; the
   node refuses to start without it, naming the package).
-Each waypoint has waypoint_timeout_s; what became of it (SENT, ARRIVED, FAILED with the reason)
+Like map_server, it takes only the waypoints of the goal the navigator announced
+(nodes/goal_guard.py); a waypoint without a goal id (map_server's teleoperation) carries a node
+id but no pose, so it is refused here: drive a real robot by hand with RViz's goal tool or Nav2. Each waypoint has waypoint_timeout_s; what became of it (SENT, ARRIVED, FAILED with the reason)
 goes out on `waypoint_status`, and the navigator ends its run with that reason on FAILED.
 
 It is a node of its own, not a mode of the navigator, so the navigator stays robot-agnostic (and
@@ -39,11 +41,14 @@ from crossmap_ros.nodes.common import (
     spin_nodes,
 )
 from crossmap_ros.nodes.frames import Transform, planar_distance
+from crossmap_ros.nodes.goal_guard import GoalGuard
 from crossmap_ros.nodes.text import for_log
 from crossmap_ros.nodes.tf import TfLookup, pose_msg
 
 MODES = ("topic", "nav2")
 _TICK_S = 0.1  # arrival and timeout checks
+_NO_GOAL = ("a waypoint without a goal id is teleoperation of map_server's simulated robot; its position "
+            "is not known here (send the pose on goal_pose, e.g. with RViz's goal tool)")
 
 
 def waypoint_pose(msg: Waypoint, frame: str, stamp: Any) -> PoseStamped:
@@ -109,6 +114,7 @@ class WaypointBridge(Node):
             "server_timeout_s": lambda value: setattr(self, "_server_timeout", value),
         })
         self._status_pub = self.create_publisher(WaypointStatus, status_topic, COMMAND_QOS)
+        self._guard = GoalGuard(self)  # before the waypoint subscription: the announcement is taken first
         self._goal_pub = None
         self._nav2: Any = None
         self._tf: TfLookup | None = None
@@ -138,6 +144,11 @@ class WaypointBridge(Node):
 
     # -- waypoints ---------------------------------------------------------------------------------
     def _on_waypoint(self, msg: Waypoint) -> None:
+        refusal = self._guard.refusal(msg.goal_id) or ("" if msg.goal_id else _NO_GOAL)
+        if refusal:
+            self.get_logger().warning(f"waypoint {for_log(msg.node_id)} (goal {for_log(msg.goal_id)}) rejected: "
+                                      f"{refusal}")
+            return
         try:
             pose = waypoint_pose(msg, self._frame, self.get_clock().now().to_msg())
         except ValueError as error:
