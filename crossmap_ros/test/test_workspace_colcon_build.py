@@ -14,7 +14,8 @@ import pytest
 
 from conftest import REPO_ROOT
 
-NODE_EXECUTABLES = ("map_server", "topo_map_server", "navigator", "speaker", "bringup", "crossmap")
+NODE_EXECUTABLES = ("map_server", "topo_map_server", "navigator", "speaker", "bringup", "crossmap", "graph_localizer",
+                    "waypoint_bridge", "robot_sim")
 BASE_PATHS = [str(REPO_ROOT / "crossmap_interfaces"), str(REPO_ROOT / "crossmap_ros")]
 
 
