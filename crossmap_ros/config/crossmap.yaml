@@ -1,4 +1,5 @@
-# Parameters of topo_map_server, navigator and speaker, for `--params-file` (and the launch file).
+# Parameters of topo_map_server, navigator, speaker, waypoint_bridge and robot_sim, for `--params-file`
+# (and the launch file).
 #
 # Every default lives in the node's declaration (`ros2 param describe <node> <name>` shows it with
 # its range, and whether it is read-only); this file holds only what a deployment changes, in the

@@ -29,7 +29,14 @@ from crossmap_interfaces.srv import ResetRobot
 from geometry_msgs.msg import PoseWithCovarianceStamped
 
 from crossmap_ros.nodes import names
-from crossmap_ros.nodes.common import LATCHED_QOS, declare, frame_parameter, r2r_heading, spin_nodes
+from crossmap_ros.nodes.common import (
+    LATCHED_QOS,
+    declare,
+    follow_parameters,
+    frame_parameter,
+    r2r_heading,
+    spin_nodes,
+)
 from crossmap_ros.nodes.frames import planar_distance
 from crossmap_ros.nodes.tf import TfLookup
 from crossmap_ros.nodes.topo_map import TopologicalMapSource
@@ -46,7 +53,7 @@ class GraphLocalizer(TopologicalMapSource):
         super().__init__()
         self._base_frame = frame_parameter(self, "base_frame", "base_link", "The robot's body frame (REP 105).")
         self._radius = declare(self, "arrival_radius_m", 0.5, "The robot is at a node when it is this close to "
-                               "it on the ground plane [m].", read_only=True, limits=(0.01, 10.0))
+                               "it [m] (on the ground plane; in 3-D with use_height).", read_only=True, limits=(0.01, 10.0))
         self._use_height = declare(
             self, "use_height", False, "Measure the distance to a node in 3-D: true for a robot whose tf "
             "carries the graph's heights (robot_sim, multi-floor worlds); false: on the ground plane (a 2-D "
@@ -59,6 +66,7 @@ class GraphLocalizer(TopologicalMapSource):
             read_only=True)
         self._reset_timeout = declare(self, "reset_timeout_s", 5.0, "A reset fails when the robot is not seen "
                                       "at the node within this time [s].", limits=(0.1, 600.0))
+        follow_parameters(self, {"reset_timeout_s": lambda value: setattr(self, "_reset_timeout", value)})
         self._initial_pub = self.create_publisher(PoseWithCovarianceStamped, names.INITIAL_POSE, LATCHED_QOS)
         self._tf = TfLookup(self)
         self._settled = False  # the robot has been seen at self._node_id since the last placement
