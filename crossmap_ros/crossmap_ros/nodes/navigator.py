@@ -688,6 +688,9 @@ class Navigator(Node):
                     return
                 self._lock.wait(min(remaining, _POLL_S))
         previous, _source = self._robot_pose()
+        node = self._robot_position  # of the node the policy stopped at (the last edges answer)
+        if previous is not None and math.dist(previous.translation, (node.x, node.y, node.z)) <= _STILL_M:
+            return  # on the node's point already: a robot that drove there has stopped (no wait per run)
         while previous is not None and time.monotonic() < deadline and not self._closing:
             time.sleep(_STILL_S)
             pose, _source = self._robot_pose()
