@@ -9,7 +9,8 @@ robot:= picks who moves the robot (nodes/launching.py ROBOT_MODES): waypoint (de
 simulated robot; sim, graph_localizer + waypoint_bridge + robot_sim; nav2, graph_localizer +
 waypoint_bridge sending NavigateToPose to the robot's Nav2 (README, "On a robot with Nav2").
 
-The paths are checked before any node starts: a wrong one fails the whole launch with its reason.
+The paths, and RViz 2 with rviz:=true, are checked before any node starts: a wrong path or a
+missing rviz2 fails the whole launch with its reason, and no node is left running.
 Only the node arguments given are passed on (after params_file), so an empty one leaves the value
 of params_file, else the node's declared default.
 Any node that exits ends the launch (exit code 1 when it failed), so the stack never runs half-started.
@@ -25,7 +26,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from crossmap_ros.nodes import names
-from crossmap_ros.nodes.launching import launch_problems, robot_nodes, robot_problems
+from crossmap_ros.nodes.launching import launch_flag, launch_problems, robot_nodes, robot_problems
 
 SHARE = Path(get_package_share_directory("crossmap_ros"))
 ARGUMENTS = {
@@ -58,7 +59,7 @@ def _end_launch(event: ProcessExited, _context: LaunchContext) -> list[Shutdown]
 
 def _nodes(context: LaunchContext) -> list[Node]:
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
-    problems = launch_problems(value["world"], value["checkpoint"]) + robot_problems(value["robot"])
+    problems = launch_problems(value["world"], value["checkpoint"], value["rviz"]) + robot_problems(value["robot"])
     if problems:
         raise RuntimeError("crossmap.launch.py: " + "; ".join(problems))
     # Only what was given: an empty argument leaves the node's declared default (the one source of defaults).
@@ -70,7 +71,7 @@ def _nodes(context: LaunchContext) -> list[Node]:
              on_exit=_end_launch)
         for executable, mode_params in robot_nodes(value["robot"])
     ]
-    if value["rviz"].lower() in ("true", "1", "yes"):
+    if launch_flag("rviz", value["rviz"]):
         # RViz's tf listener takes the absolute /tf; the stack's tf is the namespace's (nodes/tf.py)
         tf = [("/" + topic, topic) for topic in (names.TF, names.TF_STATIC)]
         nodes.append(Node(package="rviz2", executable="rviz2", namespace=value["namespace"], output="screen",

@@ -89,6 +89,7 @@ class TopologicalMapSource(Node):
         self._heading = 0.0
         self._driven = PathMsg()
         self._driven_goal = ""
+        self._placements = 0  # successful _place calls: the edges answer says it, so a run sees a reset
 
     def _start(self) -> None:
         """Place the robot where the parameters say (subclasses call it once their own setup is done)."""
@@ -129,6 +130,7 @@ class TopologicalMapSource(Node):
         if scan_changed:
             self._map_pub.publish(self._markers())
         self._restart_driven_path("")
+        self._placements += 1
         self._publish_pose(self._graph.position(node_id), self._heading)
         self._publish_panorama()
         return True, ""
@@ -152,6 +154,7 @@ class TopologicalMapSource(Node):
         response.node_id = node_id
         response.position = point(self._graph.position(node_id))
         response.edges = [self._edge(node_id, target) for target in self._graph.neighbors(node_id)]
+        response.placements = self._placements
         return response
 
     def _on_reset(self, request: ResetRobot.Request, response: ResetRobot.Response) -> ResetRobot.Response:
