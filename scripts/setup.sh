@@ -89,19 +89,24 @@ for cmake_file in venv.glob("share/*/cmake/*.cmake"):
 PY
 }
 
+# Configure, build and install one ROS interface package (cmake, rosidl) into the venv.
+build_into_venv() {
+  local source="$1" build_dir="$REPO/build/venv-$2"
+  rm -rf "$build_dir"; mkdir -p "$REPO/build"
+  cmake -S "$source" -B "$build_dir" -DCMAKE_INSTALL_PREFIX="$VENV" \
+    -DCMAKE_PREFIX_PATH="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
+    > "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  cmake --build "$build_dir" -j2 >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  cmake --install "$build_dir" >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+}
+
 iface_hash="$(inputs_hash "$STAMPS/deps" "$REPO"/crossmap_interfaces/{CMakeLists.txt,package.xml} \
   "$REPO"/crossmap_interfaces/*/*.msg "$REPO"/crossmap_interfaces/*/*.srv \
   "$REPO"/crossmap_interfaces/*/*.action)"
 if ! step_done interfaces "$iface_hash"; then
   log "building crossmap_interfaces into the venv"
   fix_cmake_exports
-  build_dir="$REPO/build/venv-crossmap_interfaces"
-  rm -rf "$build_dir"; mkdir -p "$REPO/build"
-  cmake -S "$REPO/crossmap_interfaces" -B "$build_dir" -DCMAKE_INSTALL_PREFIX="$VENV" \
-    -DCMAKE_PREFIX_PATH="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
-    > "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
-  cmake --build "$build_dir" -j2 >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
-  cmake --install "$build_dir" >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  build_into_venv "$REPO/crossmap_interfaces" crossmap_interfaces
   AMENT_PREFIX_PATH="$VENV" "$VENV/bin/python" -c \
     'from crossmap_interfaces.action import FollowInstruction; from crossmap_interfaces.srv import GetAdjacentEdges'
   mark_done interfaces "$iface_hash"
@@ -119,13 +124,7 @@ elif "$VENV/bin/python" -c 'import tf2_msgs.msg' 2>/dev/null \
 else
   log "building tf2_msgs (TFMessage only, compat/tf2_msgs) into the venv: no tf2_msgs is importable"
   fix_cmake_exports
-  build_dir="$REPO/build/venv-tf2_msgs"
-  rm -rf "$build_dir"; mkdir -p "$REPO/build"
-  cmake -S "$REPO/compat/tf2_msgs" -B "$build_dir" -DCMAKE_INSTALL_PREFIX="$VENV" \
-    -DCMAKE_PREFIX_PATH="$VENV" -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" \
-    > "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
-  cmake --build "$build_dir" -j2 >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
-  cmake --install "$build_dir" >> "$build_dir.log" 2>&1 || { tail -30 "$build_dir.log"; exit 1; }
+  build_into_venv "$REPO/compat/tf2_msgs" tf2_msgs
   touch "$VENV/share/tf2_msgs/crossmap-compat"  # marks the stand-in, so a later run rebuilds it when it changes
   AMENT_PREFIX_PATH="$VENV" "$VENV/bin/python" -c 'from tf2_msgs.msg import TFMessage'
   mark_done tf2_msgs "$tf2_hash"
