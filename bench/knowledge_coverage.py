@@ -4,7 +4,7 @@ as a name of the same room, of another room, or leaves it unplaced; for its verb
 words, whether they are placed at all. Counts only: the words themselves are not printed, so the
 held-out vocabulary can be measured without writing it into a table.
 
-    .venv/bin/python bench/knowledge_coverage.py --checkpoint crossmap_ros/crossmap_ros/models/embedded/cmt \
+    .venv/bin/python bench/knowledge_coverage.py --checkpoint crossmap_ros/crossmap_ros/weights/embedded/cmt \
         [--vocabulary held_out|augment]
 """
 

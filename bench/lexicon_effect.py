@@ -3,7 +3,7 @@ three ways: as heard, through its lexicon.json alone (model/lexicon.py: misheard
 through the lexicon with general knowledge (model/knowledge.py: WordNet).
 
     .venv/bin/python bench/lexicon_effect.py --world artifacts/world \
-        --checkpoint crossmap_ros/crossmap_ros/models/embedded/cmt [--split val_unseen] [--vocabulary held_out]
+        --checkpoint crossmap_ros/crossmap_ros/weights/embedded/cmt [--split val_unseen] [--vocabulary held_out]
 
 Same rollouts as the model card's (train/scoring.NavigatorScorer, greedy, full split); the copies
 are world/robustness.rewritten_episodes (seed 0), so with the held-out vocabulary the numbers match

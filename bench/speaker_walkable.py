@@ -3,7 +3,7 @@ metrics, rooms on path, identical outputs), followability by one navigator, and 
 measures of eval/walkable.py (first move, complete), for each speaker checkpoint given.
 
     .venv/bin/python bench/speaker_walkable.py --world artifacts/world \
-        --navigator crossmap_ros/crossmap_ros/models/embedded/cmt \
+        --navigator crossmap_ros/crossmap_ros/weights/embedded/cmt \
         --speakers artifacts/runs/speaker_w42/speaker artifacts/runs/speaker_w80/speaker [--split val_unseen]
 
 Every path of the split, one description each (beam 3, the describer's n-gram blocking and length

@@ -10,18 +10,18 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    # The shipped model (crossmap_ros/models/embedded: cmt/, speaker/, MODEL.md, metrics.json) goes with
+    # The shipped model (crossmap_ros/weights/embedded: cmt/, speaker/, MODEL.md, metrics.json) goes with
     # the Python package, where model/shipped.py finds it, and to share/ for ROS users.
-    package_data={PACKAGE: ["models/*.md", "models/embedded/*.md", "models/embedded/*.json",
-                            "models/embedded/cmt/*", "models/embedded/speaker/*"]},
+    package_data={PACKAGE: ["weights/*.md", "weights/embedded/*.md", "weights/embedded/*.json",
+                            "weights/embedded/cmt/*", "weights/embedded/speaker/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.rviz") + glob("config/*.xml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
-        (f"share/{PACKAGE}/models/embedded", glob(f"{PACKAGE}/models/embedded/*.*")),
-        (f"share/{PACKAGE}/models/embedded/cmt", glob(f"{PACKAGE}/models/embedded/cmt/*")),
-        (f"share/{PACKAGE}/models/embedded/speaker", glob(f"{PACKAGE}/models/embedded/speaker/*")),
+        (f"share/{PACKAGE}/weights/embedded", glob(f"{PACKAGE}/weights/embedded/*.*")),
+        (f"share/{PACKAGE}/weights/embedded/cmt", glob(f"{PACKAGE}/weights/embedded/cmt/*")),
+        (f"share/{PACKAGE}/weights/embedded/speaker", glob(f"{PACKAGE}/weights/embedded/speaker/*")),
     ],
     install_requires=["setuptools"],
     # colcon runs `colcon test` with pytest only when the package declares it (else unittest, 0 tests).

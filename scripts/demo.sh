@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up (idempotent) and run the demo on the embedded default world with the shipped model
-# (crossmap_ros/crossmap_ros/models/embedded; `--retrain` trains the demo's own). Extra arguments go to
+# (crossmap_ros/crossmap_ros/weights/embedded; `--retrain` trains the demo's own). Extra arguments go to
 # `crossmap demo`.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

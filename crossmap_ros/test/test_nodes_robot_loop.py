@@ -23,7 +23,7 @@ from test_nodes_support import POSITIONS, SCAN, client, nodes, wait_until, write
 
 from crossmap_ros.eval.success import SUCCESS_DISTANCE  # noqa: E402
 
-SHIPPED_VIEW_DIM = 128  # the shipped CMT's view_dim (models/embedded/cmt/config.json)
+SHIPPED_VIEW_DIM = 128  # the shipped CMT's view_dim (weights/embedded/cmt/config.json)
 TOLERANCE_M = 0.1  # the bridge's arrival tolerance in these tests
 
 

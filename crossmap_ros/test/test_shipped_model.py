@@ -1,7 +1,7 @@
 """The shipped model cannot go stale silently: it loads, stays small, and keeps its SR on the fixed
 200-instruction val_unseen subset (model/shipped.py's rule) within TOLERANCE of its model card.
 
-Skipped, with the reason, while no model is shipped in crossmap_ros/models/embedded.
+Skipped, with the reason, while no model is shipped in crossmap_ros/weights/embedded.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """`crossmap demo`: the whole stack end to end on the embedded world, with ROS 2 nodes as processes.
 
 1. the embedded procedural world is generated into the cache if absent;
-2. the model is the shipped one (crossmap_ros/models/embedded, model/shipped.py); with --retrain
+2. the model is the shipped one (crossmap_ros/weights/embedded, model/shipped.py); with --retrain
    (or when no model is shipped) a demo CMT + CrossMap Speaker is trained by DBT into the cache
    if absent (time-boxed);
 3. map_server, navigator and speaker start as separate processes; with --robot sim the robot is

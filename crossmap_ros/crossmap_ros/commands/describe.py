@@ -9,7 +9,7 @@
 
 C is a CMT checkpoint folder (a DBT run's cmt/); the speaker defaults to C/speaker, which is where
 `crossmap train --phase dbt` puts the CMS it trained with that CMT. Without --checkpoint the
-shipped navigator and speaker are used (crossmap_ros/models/embedded, model/shipped.py). The scan is the one
+shipped navigator and speaker are used (crossmap_ros/weights/embedded, model/shipped.py). The scan is the one
 that holds every node of the path (`World.scan_of`) unless --scan names it. Unknown nodes and steps that are not
 edges are errors.
 """

@@ -1,7 +1,7 @@
 """`crossmap export-model`: a trained CMT and its speaker become the shipped model, with its card.
 
   crossmap export-model --checkpoint RUN/best --speaker SPEAKER_RUN/speaker --world artifacts/world \
-      --out crossmap_ros/crossmap_ros/models/embedded \
+      --out crossmap_ros/crossmap_ros/weights/embedded \
       --command "crossmap train --world artifacts/world --config small --out RUN" \
       --command "crossmap train --phase speaker --world artifacts/world --cmt RUN/best --out SPEAKER_RUN"
 

@@ -1,6 +1,6 @@
 """Where the shipped (default) navigator and speaker live, for everything run without --checkpoint.
 
-The model ships inside the Python package, `crossmap_ros/models/embedded/`: `cmt/` (the CMT),
+The model ships inside the Python package, `crossmap_ros/weights/embedded/`: `cmt/` (the CMT),
 `speaker/` (the CrossMap Speaker that reads that CMT's o_a) and `MODEL.md` (the model card), as
 compact checkpoints (model/compact.py). pip and colcon install it as package data, so the path is
 the same for a source checkout, an editable install and a ROS workspace. `CROSSMAP_MODEL_DIR`
@@ -13,10 +13,10 @@ import os
 from pathlib import Path
 
 ENV_VAR = "CROSSMAP_MODEL_DIR"
-PACKAGE_MODEL_DIR = Path(__file__).resolve().parents[1] / "models" / "embedded"
+PACKAGE_MODEL_DIR = Path(__file__).resolve().parents[1] / "weights" / "embedded"
 EXPORT_HINT = ("train one (`crossmap train`, `crossmap train --phase speaker`) and export it with "
                "`crossmap export-model --checkpoint RUN/best --speaker SPEAKER_RUN/speaker "
-               "--world artifacts/world --out crossmap_ros/crossmap_ros/models/embedded`, or pass a "
+               "--world artifacts/world --out crossmap_ros/crossmap_ros/weights/embedded`, or pass a "
                "checkpoint explicitly")
 
 
@@ -25,7 +25,7 @@ class ShippedModelMissing(FileNotFoundError):
 
 
 def shipped_model_dir() -> Path:
-    """The folder of the shipped model ($CROSSMAP_MODEL_DIR, else the package's models/embedded)."""
+    """The folder of the shipped model ($CROSSMAP_MODEL_DIR, else the package's weights/embedded)."""
     override = os.environ.get(ENV_VAR)
     folder = Path(override).expanduser() if override else PACKAGE_MODEL_DIR
     missing = [f"{part}/config.json" for part in ("cmt", "speaker") if not (folder / part / "config.json").is_file()]
