@@ -42,8 +42,8 @@ def main() -> None:
     world = World.load(args.world)
     episodes = world.split(args.split)
     scorer = NavigatorScorer(world, args.checkpoint)
+    knowing = scorer.lexicon  # as the checkpoint loads: with general knowledge where WordNet is installed
     plain = load_lexicon(args.checkpoint, general_knowledge=False)
-    knowing = load_lexicon(args.checkpoint)
     if plain is None:
         raise SystemExit(f"{args.checkpoint} has no lexicon.json: nothing to compare")
     readings = {"as heard": None, "lexicon": plain, "lexicon + knowledge": knowing}

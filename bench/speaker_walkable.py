@@ -6,8 +6,9 @@ measures of eval/walkable.py (first move, complete), for each speaker checkpoint
         --navigator crossmap_ros/crossmap_ros/weights/embedded/cmt \
         --speakers artifacts/runs/speaker_w42/speaker artifacts/runs/speaker_w80/speaker [--split val_unseen]
 
-Every path of the split, one description each (beam 3, the describer's n-gram blocking and length
-penalty), from the episode's start heading; the navigator also supplies o_a to a cmt_o_a speaker.
+The measures are the model card's (train/model_card.speaker_report). Every path of the split, one
+description each (beam 3, the describer's n-gram blocking and length penalty), from the episode's
+start heading; the navigator also supplies o_a to a cmt_o_a speaker.
 """
 
 from __future__ import annotations
@@ -18,13 +19,11 @@ from pathlib import Path
 
 import torch
 
-from crossmap_ros.eval.speaker_quality import speaker_text_report
-from crossmap_ros.eval.walkable import walkable_report
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
+from crossmap_ros.train.model_card import speaker_report
 from crossmap_ros.train.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.rooms import node_room_types
-from crossmap_ros.world.r2r import Episode
 from crossmap_ros.world.world import World
 
 
@@ -46,14 +45,11 @@ def main() -> None:
     for speaker in args.speakers:
         describer = PathDescriber.from_checkpoints(args.navigator, speaker)
         texts = describer.describe_episodes(world, episodes, args.beam)
-        report = speaker_text_report(episodes, texts, rooms)
-        labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
-                   for ep, text in zip(episodes, texts)]
+        report = speaker_report(world, episodes, texts, rooms, scorer)
         row = {"speaker": str(speaker), "window": describer.speaker.config.max_tokens, **report["text"],
                "rooms_on_path": report["rooms"].get("rooms_on_path"),
                "identical": report["identical"]["identical_fraction"],
-               "followability_SR": scorer.score(labeled)["SR"], **walkable_report(world, episodes, texts),
-               "example": texts[0]}
+               "followability_SR": report["followability"]["SR"], **report["walkable"], "example": texts[0]}
         print(json.dumps(row), flush=True)
 
 

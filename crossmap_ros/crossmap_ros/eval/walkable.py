@@ -2,7 +2,7 @@
 
 first move: the first direction the text names (left, right, straight, around) against the first
   edge's heading relative to the start heading, classed as the instruction generator names turns
-  (world/procedural/instructions._turn_word: under 35 degrees straight, from 140 around, else the
+  (world/procedural/instructions.turn_word: under 35 degrees straight, from 140 around, else the
   side; a slight turn counts as its side). A text that names no direction before it ends counts
   as not agreeing, and is counted apart.
 complete: the text ends as a sentence ends (., ! or ?), so it was neither cut by the decoder's
@@ -17,9 +17,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from crossmap_ros.eval.text_metrics import tokenize
+from crossmap_ros.world.procedural.instructions import turn_word
 
-STRAIGHT_BELOW_DEG = 35.0
-AROUND_FROM_DEG = 140.0
 _DIRECTION_WORDS = {"left": "left", "right": "right", "straight": "straight", "forward": "straight",
                     "ahead": "straight", "around": "around"}
 
@@ -31,11 +30,7 @@ def path_first_move(graph: Any, path: Sequence[str], heading: float) -> str | No
         return None
     edge_heading = graph.relative(path[0], path[1])[0]
     turn = math.degrees(math.remainder(edge_heading - heading, 2 * math.pi))
-    if abs(turn) < STRAIGHT_BELOW_DEG:
-        return "straight"
-    if abs(turn) >= AROUND_FROM_DEG:
-        return "around"
-    return "right" if turn > 0 else "left"
+    return turn_word(turn).split()[-1]  # "slight left" is a left
 
 
 def text_first_move(text: str) -> str | None:

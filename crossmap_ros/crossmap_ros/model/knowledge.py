@@ -45,10 +45,11 @@ class Placement:
     """The known word or phrase the span is read as."""
     score: float
     relation: str
-    """How it was found, e.g. "hypernym of kitchenette.n.01" (for logs and reports)."""
+    """How it was found, e.g. "synonym (bedroom.n.01)" or "1 step(s) from galley.n.04 (kitchen.n.01)"."""
 
 
 def _up(synset: Any) -> list[Any]:
+    """The synset's hypernyms, instance hypernyms included ("a kind of", "an instance of")."""
     return synset.hypernyms() + synset.instance_hypernyms()
 
 
@@ -65,7 +66,7 @@ class Knowledge:
         self.phrases = frozenset(p.lower() for p in phrases)
         known = [w for w in self.words if len(w) > 1] + [p for p in self.phrases if self._is_lemma(p)]
         self._senses_of: dict[Any, list[tuple[str, float]]] = defaultdict(list)
-        """synset -> [(known word or phrase, P(synset | it))]"""
+        """synset -> [(known word or phrase, the synset's weight among its senses)]"""
         for k in known:
             for synset, p in self._weighted_senses(k, exact=True):
                 if p >= MIN_SENSE:  # only a known word's main senses are what the model learnt it as
@@ -113,7 +114,7 @@ class Knowledge:
             if synset.pos() != "n":
                 continue
             names = {k for k, _ in owners}
-            for ancestor in synset.closure(lambda s: s.hypernyms() + s.instance_hypernyms()):
+            for ancestor in synset.closure(_up):
                 if ancestor in self._senses_of and {k for k, _ in self._senses_of[ancestor]} - names:
                     categories.add(ancestor)
         return frozenset(categories)
@@ -122,7 +123,7 @@ class Knowledge:
     def _neighbourhood(synset: Any) -> dict[Any, int]:
         """Synsets within two steps (see the module docstring) -> their distance."""
         near = {synset: 0}
-        ups = synset.hypernyms() + synset.instance_hypernyms()
+        ups = _up(synset)
         for other in (*ups, *synset.hyponyms()):
             near.setdefault(other, 1)
         for up in ups:

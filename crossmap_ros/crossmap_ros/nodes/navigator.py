@@ -731,14 +731,11 @@ class Navigator(Node):
         if stop_node:
             self._odometer(run)
         pose, source = self._robot_pose()
+        node = self._robot_position  # of path[-1]: the last edges answer was the robot's node
         if pose is None and stop_node:
-            node = self._robot_position
             source = f"the map source's position of {stop_node} ({source})"
             pose = Transform((node.x, node.y, node.z))
-        gap = -1.0
-        if pose is not None and stop_node:
-            node = self._robot_position  # of path[-1]: the last edges answer was the robot's node
-            gap = planar_distance(pose.translation, (node.x, node.y, node.z))
+        gap = planar_distance(pose.translation, (node.x, node.y, node.z)) if pose is not None and stop_node else -1.0
         at_node = 0.0 <= gap < SUCCESS_DISTANCE
         success = reason == Result.REASON_STOPPED and at_node
         if reason == Result.REASON_STOPPED:

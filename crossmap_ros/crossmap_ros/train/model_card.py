@@ -42,6 +42,20 @@ TEXT_COLUMNS = ("BLEU-4", "ROUGE-L", "CIDEr", "SPICE_approx_100")
 EXAMPLES = 3
 
 
+def speaker_report(world: World, episodes: list[Episode], texts: list[str], rooms: Any,
+                   scorer: NavigatorScorer) -> dict[str, Any]:
+    """A speaker's descriptions of `episodes` (one each) measured: text metrics, rooms on path and
+    identical outputs, walkable (with the humans' first instructions as the ceiling), and
+    followability by `scorer`'s navigator."""
+    report = speaker_text_report(episodes, texts, rooms)
+    report["walkable"] = walkable_report(world, episodes, texts)
+    report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes])
+    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
+               for ep, text in zip(episodes, texts)]
+    report["followability"] = scorer.score(labeled)
+    return report
+
+
 def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3,
             log: Any = print) -> dict[str, Any]:
     """All metrics of the pair in `model_dir` (cmt/, speaker/) on the world in `world_dir`."""
@@ -75,12 +89,7 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
     for split in VAL_SPLITS:
         episodes = world.split(split)
         texts = describer.describe_episodes(world, episodes, beam)
-        report = speaker_text_report(episodes, texts, rooms)
-        report["walkable"] = walkable_report(world, episodes, texts)
-        report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes])
-        labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
-                   for ep, text in zip(episodes, texts)]
-        report["followability"] = scorer.score(labeled)
+        report = speaker_report(world, episodes, texts, rooms, scorer)
         report["examples"] = [{"path_id": ep.path_id, "human": ep.instructions[0], "speaker": text}
                               for ep, text in zip(episodes[:EXAMPLES], texts)]
         out["speaker"][split] = report

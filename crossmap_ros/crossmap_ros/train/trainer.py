@@ -15,6 +15,7 @@ import os
 import signal
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -248,13 +249,19 @@ class Trainer:
                             {"update": self.update, "split": self.select_split,
                              "metrics": results[self.select_split]["metrics"],
                              "ablation": self.options.ablation, "max_steps": self.config.max_steps},
-                            lexicon_texts([text for ep in self.world.split("train") for text in ep.instructions],
-                                          self.config.language_augment, self.config.seed),
-                            f"R2R_train.json of {Path(self.options.world).resolve()}"
-                            + (f" with language augmentation {self.config.language_augment}"
-                               if self.config.language_augment > 0 else ""))
+                            *self._lexicon_source)
             plot_curves(self.out / "train.csv", self.out / "eval.csv", self.out / "curves.png")
         dist_utils.barrier(self.info)
+
+    @cached_property
+    def _lexicon_source(self) -> tuple[list[str], str]:
+        """The instructions the model learns words from and their description, for every best
+        checkpoint's lexicon.json (made once: the augmentation's rewrites are not free)."""
+        texts = [text for ep in self.world.split("train") for text in ep.instructions]
+        augment = self.config.language_augment
+        return (lexicon_texts(texts, augment, self.config.seed),
+                f"R2R_train.json of {Path(self.options.world).resolve()}"
+                + (f" with language augmentation {augment}" if augment > 0 else ""))
 
     def _final_evaluation(self) -> dict[str, Any]:
         """Full val splits with the best policy; writes results.json and the trajectories."""

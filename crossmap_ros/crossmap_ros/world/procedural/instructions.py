@@ -47,7 +47,7 @@ class Event:
     obj: str = ""
 
 
-def _turn_word(angle: float) -> str:
+def turn_word(angle: float) -> str:
     """Name a relative turn (degrees, clockwise positive) as the R2R annotators would."""
     a = abs(angle)
     side = "right" if angle > 0 else "left"
@@ -106,14 +106,14 @@ class InstructionWriter:
                 while j < len(path) - 1 and abs(pos[path[j + 1]][2] - pos[path[j]][2]) > 0.4:
                     j += 1
                 if i == 0 or abs(turn) >= 70:
-                    word = _turn_word(turn)
+                    word = turn_word(turn)
                     events.append(Event("forward" if word == "straight" else "turn", word))
                 events.append(Event("stairs", "up" if d[2] > 0 else "down"))
                 e = pos[path[j]] - pos[path[j - 1]]
                 heading = math.atan2(e[0], e[1])
                 i = j
                 continue
-            word = _turn_word(turn)
+            word = turn_word(turn)
             if i == 0 or word != "straight":
                 events.append(Event("turn" if word != "straight" else "forward", word))
             if room_a.id != room_b.id:
