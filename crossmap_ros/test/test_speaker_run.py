@@ -107,6 +107,24 @@ def test_cli_trains_a_raw_action_speaker(world_dir: Path, tmp_path: Path) -> Non
     assert state["features"] == "raw_actions" and state["cmt_sha256"] is None
 
 
+def test_the_mask_schedule_is_a_run_field_apart_from_the_features(world_dir: Path, cmt_dir: Path,
+                                                                  tmp_path: Path) -> None:
+    """--speaker-masks causal trains the o_a CMS on causal updates only (equal causal updates with a
+    raw speaker); run.json records the schedule, and the features' default is recorded too."""
+    out = tmp_path / "causal"
+    args = ["train", "--phase", "speaker", "--speaker-size", "tiny", "--cmt", str(cmt_dir),
+            "--updates", "4", "--eval-every", "2", "--eval-paths", "4", "--batch-size", "6",
+            "--world", str(world_dir), "--out", str(out), "--no-progress"]
+    assert main([*args, "--speaker-masks", "causal"]) == 0
+    assert [r["mode"] for r in _rows(out / "train.csv")] == ["causal"] * 4
+    assert json.loads((out / "run.json").read_text())["speaker_config"]["mask_schedule"] == "causal"
+    assert main([*args, "--speaker-masks", "alternating", "--resume"]) != 0  # the recipe's schedule is kept
+    assert SpeakerRunConfig(features="cmt_o_a").mask_schedule == "alternating"
+    assert SpeakerRunConfig(features="raw_actions").mask_schedule == "causal"
+    with pytest.raises(ValueError, match="mask schedule"):
+        SpeakerRunConfig(mask_schedule="sometimes")
+
+
 def test_the_speakers_window_is_a_run_field(world_dir: Path, tmp_path: Path) -> None:
     """--max-tokens widens what the speaker learns to write and can decode; a resume keeps it."""
     out = tmp_path / "wide"

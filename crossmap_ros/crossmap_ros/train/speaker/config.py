@@ -11,6 +11,9 @@ from crossmap_ros.train.run_config import RunConfig
 SPEAKER_SIZES = ("tiny", "small", "paper")
 FEATURES = ("cmt_o_a", "raw_actions")
 """cmt_o_a: the CMS reading a trained CMT's o_a; raw_actions: a speaker on raw action tokens."""
+MASK_SCHEDULES = ("alternating", "causal")
+"""alternating: causal and bidirectional masks on alternate updates (VLP/UniLM, the paper's CMS);
+causal: every update causal (Speaker-Follower), so a speaker gets twice the causal updates."""
 
 
 @dataclass
@@ -18,6 +21,9 @@ class SpeakerRunConfig(RunConfig):
     """One speaker run (the CMT it reads is an argument of `SpeakerRun`, not part of the config)."""
 
     features: str = "cmt_o_a"
+    mask_schedule: str | None = None
+    """One of MASK_SCHEDULES; None (the default) is the features' own: alternating for cmt_o_a,
+    causal for raw_actions (resolved on construction, so run.json records the schedule used)."""
     size: str = "small"
     batch_size: int = 32
     updates: int = 2000
@@ -38,6 +44,10 @@ class SpeakerRunConfig(RunConfig):
     def __post_init__(self) -> None:
         if self.features not in FEATURES:
             raise ValueError(f"unknown speaker features {self.features!r}; choose from {FEATURES}")
+        if self.mask_schedule is None:
+            self.mask_schedule = "alternating" if self.features == "cmt_o_a" else "causal"
+        if self.mask_schedule not in MASK_SCHEDULES:
+            raise ValueError(f"unknown mask schedule {self.mask_schedule!r}; choose from {MASK_SCHEDULES}")
         if self.updates <= 0 or self.eval_every <= 0 or self.batch_size <= 0:
             raise ValueError("need updates > 0, eval_every > 0 and batch_size > 0")
         if self.max_tokens < 3:

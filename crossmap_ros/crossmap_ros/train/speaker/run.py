@@ -6,6 +6,8 @@ should read the o_a of the navigator it ships with, and may need many more updat
 navigator. This run keeps the CMT frozen and trains only the speaker:
   cmt_o_a      the CMS on o_a(t) of the given CMT, causal and bidirectional masks alternating
   raw_actions  a Speaker-Follower-style speaker on the raw action tokens, causal loss only
+(`--speaker-masks` sets the schedule apart from the features: the o_a CMS causal-only, or the
+raw speaker alternating, for comparisons at equal causal updates.)
 The best checkpoint by mean val SPICE-approx (of val_seen and val_unseen subsets) is kept.
 
 Output folder:
@@ -95,7 +97,7 @@ class SpeakerRun:
     def _loop(self) -> bool:
         c, train = self.config, self.data["train"]
         budget = TimeBudget(self.max_minutes)
-        bidirectional = c.features == "cmt_o_a"
+        bidirectional = c.mask_schedule == "alternating"
         bar = tqdm(total=c.updates, initial=self.update, desc=f"speaker:{c.features}", mininterval=5.0,
                    disable=not self.progress)
         while self.update < c.updates:
