@@ -23,7 +23,7 @@ from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.train.model_card import speaker_report
 from crossmap_ros.train.scoring import NavigatorScorer
-from crossmap_ros.world.procedural.rooms import node_room_types
+from crossmap_ros.world.procedural.rooms import NodeFacts
 from crossmap_ros.world.world import World
 
 
@@ -39,13 +39,13 @@ def main() -> None:
     world = World.load(args.world)
     episodes = world.split(args.split)
     scorer = NavigatorScorer(world, args.navigator)
-    rooms = node_room_types(args.world)
+    facts = NodeFacts.load(args.world, world.graphs)
     print(f"# {args.split} of {args.world} ({len(episodes)} paths), beam {args.beam}, navigator {args.navigator}; "
           f"CPU {cpu_model_and_flags()[0]}, one thread")
     for speaker in args.speakers:
         describer = PathDescriber.from_checkpoints(args.navigator, speaker)
         texts = describer.describe_episodes(world, episodes, args.beam)
-        report = speaker_report(world, episodes, texts, rooms, scorer)
+        report = speaker_report(world, episodes, texts, facts, scorer)
         row = {"speaker": str(speaker), "window": describer.speaker.config.max_tokens, **report["text"],
                "rooms_on_path": report["rooms"].get("rooms_on_path"),
                "identical": report["identical"]["identical_fraction"],

@@ -7,7 +7,9 @@ from types import SimpleNamespace
 
 import pytest
 
-from crossmap_ros.eval.walkable import is_complete, path_first_move, text_first_move, walkable_report
+from crossmap_ros.eval.walkable import (
+    goal_object_named, goal_rooms_named, is_complete, path_first_move, text_first_move, walkable_report,
+)
 
 
 class _Graph:
@@ -53,3 +55,22 @@ def test_the_report_counts_agreement_unnamed_and_complete_texts() -> None:
     assert is_complete("Stop by the bench!") and not is_complete("stop next to")
     with pytest.raises(ValueError, match="4 episodes but 3 texts"):
         walkable_report(world, episodes, texts[:3])
+
+
+def test_the_goal_room_and_object_are_read_where_the_text_stops() -> None:
+    """The last sentence's rooms (else the last room named) against the goal's room type; the last
+    object of the last sentence against what the goal sees."""
+    assert goal_rooms_named("Exit the den. Stop in the kitchen by the door to the hall.") == ["kitchen", "hallway"]
+    assert goal_rooms_named("Walk into the lounge and turn left. Stop by the couch.") == ["living room"]
+    assert goal_object_named("Walk past the lamp. Stop next to the fridge.") == "refrigerator"
+    assert goal_object_named("Walk past the lamp. Stop in the kitchen.") is None
+    world = SimpleNamespace(graphs={"s": GRAPH})
+    episodes = [SimpleNamespace(scan="s", path=["o", "n"], heading=0.0) for _ in range(4)]
+    rooms = {"s": {"o": "hallway", "n": "kitchen"}}
+    seen = {"s": {"n": frozenset({"refrigerator", "sink"})}}
+    texts = ["Go straight. Stop by the fridge in the kitchen.", "Go straight. Stop by the sofa in the kitchen.",
+             "Go straight into the kitchen. Stop.", "Go straight. Stop in the hallway."]
+    report = walkable_report(world, episodes, texts, rooms, seen)
+    assert report["goal_room_named"] == 0.75
+    assert report["goal_object_named"] == 0.5 and report["goal_object_visible"] == 0.5
+    assert "goal_room_named" not in walkable_report(world, episodes, texts)  # real worlds: no house records

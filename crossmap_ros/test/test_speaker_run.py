@@ -125,6 +125,24 @@ def test_the_mask_schedule_is_a_run_field_apart_from_the_features(world_dir: Pat
         SpeakerRunConfig(mask_schedule="sometimes")
 
 
+def test_a_scene_speaker_trains_and_describes_with_its_scenes(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
+    """--speaker-scene widens the speaker's input by each node's scene; describing reads them too,
+    and the recipe keeps them on resume."""
+    out = tmp_path / "scene"
+    args = ["train", "--phase", "speaker", "--speaker-features", "raw_actions", "--speaker-size", "tiny",
+            "--updates", "2", "--eval-every", "2", "--eval-paths", "4", "--batch-size", "6",
+            "--world", str(world_dir), "--out", str(out), "--no-progress"]
+    assert main([*args, "--speaker-scene"]) == 0
+    assert json.loads((out / "run.json").read_text())["speaker_config"]["node_scene"] is True
+    config = json.loads((out / "speaker" / "config.json").read_text())["config"]
+    assert config["scene_dim"] == 2 * FEATURE_DIM and config["action_dim"] == FEATURE_DIM + 5
+    path = json.loads((world_dir / "r2r" / "R2R_val_unseen.json").read_text())[0]
+    describer = PathDescriber.from_checkpoints(cmt_dir, out / "speaker")
+    assert describer.describe(World.load(world_dir), path["scan"], path["path"]).strip()
+    assert main([*args, "--updates", "3", "--resume"]) == 0  # no --speaker-scene given: the recipe's is kept
+    assert json.loads((out / "run.json").read_text())["speaker_config"]["node_scene"] is True
+
+
 def test_the_speakers_window_is_a_run_field(world_dir: Path, tmp_path: Path) -> None:
     """--max-tokens widens what the speaker learns to write and can decode; a resume keeps it."""
     out = tmp_path / "wide"

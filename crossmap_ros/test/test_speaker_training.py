@@ -7,8 +7,9 @@ import pytest
 import torch
 from train_worlds import make_grid_world
 
-from crossmap_ros.model.describe import path_action_tokens
+from crossmap_ros.model.describe import path_action_tokens, path_scenes
 from crossmap_ros.model.language import InstructionTokenizer
+from crossmap_ros.model.scene import scene_dim
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
@@ -41,6 +42,23 @@ def test_path_tokens_match_training_walk(setup) -> None:
         ep = data.items[row].episode
         tokens = path_action_tokens(world.graphs[ep.scan], world.features, ep.path, ep.heading)
         np.testing.assert_allclose(tokens, rec.action_inputs[b, : len(ep.path)], atol=1e-6)
+
+
+def test_node_scenes_match_between_training_and_describing(setup) -> None:
+    """A scene speaker's training batch appends the same node scenes that describe reads, zero
+    where padded; the goal's scene holds what the goal sees (its views' max)."""
+    world, tables, _, data, cmt = setup
+    rows = [0, 5]
+    rec = path_record(tables, data, rows, max_steps=8)
+    batch = speaker_batch(CMTPathFeatures(cmt), rec, data, rows, torch.device("cpu"), scene=True)
+    assert batch.features.shape[-1] == cmt.config.hidden + scene_dim(tables.feature_dim)
+    for b, row in enumerate(rows):
+        ep = data.items[row].episode
+        scenes = path_scenes(world.graphs[ep.scan], world.features, ep.path)
+        np.testing.assert_allclose(batch.features[b, : len(ep.path), cmt.config.hidden:].numpy(), scenes, atol=1e-6)
+        goal_views = world.features.get(ep.scan, ep.path[-1])
+        np.testing.assert_allclose(scenes[-1, tables.feature_dim:], goal_views.max(axis=0), atol=1e-6)
+        assert (batch.features[b, len(ep.path):, cmt.config.hidden:] == 0).all()
 
 
 def test_o_a_features_ignore_padding_and_do_not_train_the_cmt(setup) -> None:

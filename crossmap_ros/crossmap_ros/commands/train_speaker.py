@@ -2,7 +2,7 @@
 
   crossmap train --phase speaker --world DIR --out DIR --cmt CMT_CHECKPOINT
                  [--speaker-features cmt_o_a|raw_actions] [--speaker-masks alternating|causal]
-                 [--speaker-size small|paper|tiny]
+                 [--speaker-scene] [--speaker-size small|paper|tiny]
                  [--updates 2000] [--eval-every 250] [--max-minutes M] [--resume]
 
 The shared flags (--world, --out, --updates, --eval-every, --checkpoint-every, --batch-size, --lr,
@@ -29,6 +29,9 @@ def add_speaker_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--speaker-masks", choices=MASK_SCHEDULES,
                        help="alternating: causal and bidirectional masks on alternate updates; causal: "
                             "every update causal (default: alternating for cmt_o_a, causal for raw_actions)")
+    group.add_argument("--speaker-scene", action="store_true",
+                       help="append each path node's scene (its 36 views pooled) to the speaker's input, so it "
+                            "sees the goal it names (default: one view per move, as the paper's CMS)")
     group.add_argument("--speaker-size", choices=SPEAKER_SIZES, help="speaker size (default small)")
     group.add_argument("--eval-paths", type=int, help="paths per val split in periodic evaluation")
 
@@ -40,7 +43,8 @@ def run_speaker(args: argparse.Namespace) -> int:
     cmt = args.cmt
     saved = saved_run(args.out, args.resume)
     overrides = {"features": args.speaker_features,
-                 "mask_schedule": args.speaker_masks, "size": args.speaker_size, "updates": args.updates,
+                 "mask_schedule": args.speaker_masks, "node_scene": True if args.speaker_scene else None,
+                 "size": args.speaker_size, "updates": args.updates,
                  "eval_every": args.eval_every, "eval_paths": args.eval_paths,
                  "checkpoint_every": args.checkpoint_every, "batch_size": args.batch_size,
                  "lr": args.lr, "seed": args.seed, "precision": args.precision, "max_tokens": args.max_tokens}
@@ -48,7 +52,7 @@ def run_speaker(args: argparse.Namespace) -> int:
     if saved is not None:  # --updates may extend a finished run, or end a time-boxed one where it is
         config, changes = apply_on_resume(SpeakerRunConfig.from_dict(saved["speaker_config"]), overrides, args.out,
                                           {"features": "--speaker-features", "size": "--speaker-size",
-                                           "mask_schedule": "--speaker-masks"})
+                                           "mask_schedule": "--speaker-masks", "node_scene": "--speaker-scene"})
         cmt = Path(saved["cmt"]) if saved.get("cmt") else None
     else:
         config = SpeakerRunConfig(**{k: v for k, v in overrides.items() if v is not None})

@@ -17,36 +17,47 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from crossmap_ros.eval.text_metrics import text_scores, tokenize
-from crossmap_ros.world.procedural.instructions import ROOM_WORDS
+from crossmap_ros.world.procedural.catalog import CATEGORIES
+from crossmap_ros.world.procedural.instructions import OBJECT_WORDS, ROOM_WORDS
 from crossmap_ros.world.spoken import AUGMENT, HELD_OUT
 
 
-def _room_phrases() -> dict[tuple[str, ...], str]:
-    """Room name as tokens -> room type: the templates' names and the rewrites' (so a speaker
-    that learned those is measured too)."""
-    return {tuple(tokenize(word).split()): room
-            for table in (ROOM_WORDS, HELD_OUT.rooms, AUGMENT.rooms)
-            for room, words in table.items() for word in words}
+def _phrases(tables: Sequence[Mapping[str, Sequence[str]]]) -> dict[tuple[str, ...], str]:
+    """Name as tokens -> what it names, over several {thing: names} tables."""
+    return {tuple(tokenize(word).split()): thing for table in tables for thing, words in table.items() for word in words}
 
 
-_BY_PHRASE = _room_phrases()
-_LONGEST = max(len(phrase) for phrase in _BY_PHRASE)
+_ROOMS = _phrases((ROOM_WORDS, HELD_OUT.rooms, AUGMENT.rooms))
+"""The templates' room names and the rewrites' (so a speaker that learned those is measured too)."""
+_OBJECTS = _phrases(({c.name: (c.name,) for c in CATEGORIES}, OBJECT_WORDS))
+"""Every object category of the generator by its own name and the templates' other names."""
 
 
-def room_mentions(text: str) -> list[str]:
-    """Room types named in `text`, in order (the longest matching phrase wins at each position)."""
+def _mentions(text: str, phrases: Mapping[tuple[str, ...], str]) -> list[str]:
+    """What `text` names from `phrases`, in order (the longest matching phrase wins at each position)."""
     tokens = tokenize(text).split()
+    longest = max(len(phrase) for phrase in phrases)
     found, i = [], 0
     while i < len(tokens):
-        for n in range(min(_LONGEST, len(tokens) - i), 0, -1):
-            room = _BY_PHRASE.get(tuple(tokens[i:i + n]))
-            if room is not None:
-                found.append(room)
+        for n in range(min(longest, len(tokens) - i), 0, -1):
+            thing = phrases.get(tuple(tokens[i:i + n]))
+            if thing is not None:
+                found.append(thing)
                 i += n
                 break
         else:
             i += 1
     return found
+
+
+def room_mentions(text: str) -> list[str]:
+    """Room types named in `text`, in order."""
+    return _mentions(text, _ROOMS)
+
+
+def object_mentions(text: str) -> list[str]:
+    """Object categories named in `text`, in order."""
+    return _mentions(text, _OBJECTS)
 
 
 def rooms_on_path(texts: Sequence[str], path_rooms: Sequence[set[str]]) -> dict[str, float]:

@@ -145,6 +145,10 @@ class SpeakerConfig(_JsonConfig):
     """CrossMap Speaker: 2-layer transformer over the path's o_a(t) that writes the instruction."""
 
     action_dim: int  # D of the CMT whose o_a(t) the speaker reads
+    scene_dim: int = 0
+    """Width of each path node's scene appended to its token (model/scene.node_scene: the mean and
+    the max of the node's 36 views, 2F); 0: none, the paper's CMS, which sees one view per move
+    and none at the goal."""
     hidden: int = 384
     heads: int = 12
     ff_dim: int = 1534
@@ -163,8 +167,8 @@ class SpeakerConfig(_JsonConfig):
 
     def __post_init__(self) -> None:
         _check_heads("SpeakerConfig", self.hidden, self.heads)
-        if self.action_dim <= 0 or self.layers <= 0:
-            raise ValueError("SpeakerConfig: action_dim and layers must be positive")
+        if self.action_dim <= 0 or self.layers <= 0 or self.scene_dim < 0:
+            raise ValueError("SpeakerConfig: action_dim and layers must be positive, scene_dim not negative")
         _check_words("SpeakerConfig", self)
 
     @classmethod

@@ -27,6 +27,7 @@ from .cmt import CrossMapTransformer
 from .instruction_text import readable_instruction
 from .language import InstructionTokenizer
 from .policy_loader import load_policy
+from .scene import node_scene
 from .speaker import CrossMapSpeaker
 
 FEATURE_KINDS = ("cmt_o_a", "raw_actions")
@@ -60,6 +61,11 @@ def path_action_tokens(graph: Any, features: Any, path: Sequence[str], heading: 
     for t, (node, view) in enumerate(zip(path[:-1], view_indices(edge_heading, edge_elevation)), start=1):
         tokens[t, :f] = features.get(graph.scan, node)[view]
     return tokens
+
+
+def path_scenes(graph: Any, features: Any, path: Sequence[str]) -> np.ndarray:
+    """(len(path), 2F) float32 scene of each node (model/scene.py), for a speaker that reads them."""
+    return node_scene(np.stack([features.get(graph.scan, node) for node in path]))
 
 
 class PathDescriber:
@@ -104,12 +110,20 @@ class PathDescriber:
                                       f"({state.get('cmt', 'unknown')}), not of {cmt_dir}")
         return cls(speaker, cmt, device, no_repeat_ngram, length_penalty)
 
+    def path_inputs(self, graph: Any, features: Any, path: Sequence[str], heading: float | None = None) -> np.ndarray:
+        """What this describer reads of a path: its action tokens (T, F+5), with each node's scene
+        appended (T, F+5+2F) when the speaker was trained with scenes."""
+        tokens = path_action_tokens(graph, features, path, heading)
+        if self.speaker.config.scene_dim == 0:
+            return tokens
+        return np.concatenate([tokens, path_scenes(graph, features, path)], axis=1)
+
     def describe_tokens(self, tokens: np.ndarray, beam_size: int = 3) -> str:
-        """Instruction for one path given as action tokens (T, F+5)."""
+        """Instruction for one path given as `path_inputs` (T, F+5 [+ scene])."""
         return self.describe_token_batch([tokens], beam_size)[0]
 
     def describe_token_batch(self, paths: Sequence[np.ndarray], beam_size: int = 3) -> list[str]:
-        """Instructions for several paths (action tokens, padded together): one decode for all."""
+        """Instructions for several paths (`path_inputs`, padded together): one decode for all."""
         limit = self.speaker.config.max_actions
         for tokens in paths:
             if len(tokens) > limit:
@@ -120,7 +134,11 @@ class PathDescriber:
         for i, tokens in enumerate(paths):
             x[i, :len(tokens)] = torch.from_numpy(tokens)
             mask[i, :len(tokens)] = True
-        feats = self.cmt.action_features(x, mask) if self.cmt is not None else x
+        scene = self.speaker.config.scene_dim
+        tokens, scenes = (x[..., :-scene], x[..., -scene:]) if scene else (x, None)
+        feats = self.cmt.action_features(tokens, mask) if self.cmt is not None else tokens
+        if scenes is not None:
+            feats = torch.cat([feats, scenes], dim=-1)
         texts = self.speaker.generate(feats, mask, self.tokenizer, beam_size, None, self.length_penalty,
                                       self.no_repeat_ngram)
         return [readable_instruction(text) for text in texts]
@@ -131,7 +149,7 @@ class PathDescriber:
         texts: list[str] = []
         for start in range(0, len(episodes), batch):
             chunk = episodes[start:start + batch]
-            tokens = [path_action_tokens(world.graphs[ep.scan], world.features, ep.path, ep.heading) for ep in chunk]
+            tokens = [self.path_inputs(world.graphs[ep.scan], world.features, ep.path, ep.heading) for ep in chunk]
             texts += self.describe_token_batch(tokens, beam_size)
         return texts
 
@@ -142,7 +160,7 @@ class PathDescriber:
         if len(path) == 1:
             raise ValueError(f"the path is one node ({path[0]!r}): it has no move to describe (the robot stays "
                              "where it is); a path to describe needs at least two nodes")
-        return self.describe_tokens(path_action_tokens(graph, features, path, heading), beam_size)
+        return self.describe_tokens(self.path_inputs(graph, features, path, heading), beam_size)
 
     def describe(self, world: Any, scan: str, path: Sequence[str], beam_size: int = 3,
                  heading: float | None = None) -> str:

@@ -32,7 +32,7 @@ class CrossMapSpeaker(nn.Module):
         self.config = c = config
         d = c.hidden
         self.words = SubwordEmbedding.for_config(c, d, pretrained_words)
-        self.path_in = nn.Linear(c.action_dim, d)
+        self.path_in = nn.Linear(c.action_dim + c.scene_dim, d)
         self.path_pos = nn.Embedding(c.max_actions, d)
         self.segment = nn.Embedding(2, d)  # 0 = path, 1 = instruction
         self.blocks = nn.ModuleList(
@@ -61,7 +61,7 @@ class CrossMapSpeaker(nn.Module):
         self, o_a: torch.Tensor, path_mask: torch.Tensor, input_ids: torch.Tensor,
         attention_mask: torch.Tensor, mode: Mode = "causal", last_only: bool = False,
     ) -> torch.Tensor:
-        """o_a (B,P,Da), path_mask (B,P), input_ids (B,L) -> subword logits (B,L,V), or (B,1,V) for
+        """o_a (B,P,Da+scene_dim: each node's scene appended when the config has one), path_mask (B,P), input_ids (B,L) -> subword logits (B,L,V), or (B,1,V) for
         the last position only with `last_only` (decoding: the vocabulary projection of the other
         positions would be thrown away)."""
         p = o_a.shape[1]

@@ -30,7 +30,7 @@ from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.model.shipped import STALE_CHECK_RULE, STALE_CHECK_SPLIT, stale_check_rows
 from crossmap_ros.train.scoring import NavigatorScorer
-from crossmap_ros.world.procedural.rooms import node_room_types
+from crossmap_ros.world.procedural.rooms import NodeFacts
 from crossmap_ros.world.r2r import Episode
 from crossmap_ros.world.robustness import rewritten_episodes
 from crossmap_ros.world.spoken import REWRITES
@@ -42,14 +42,15 @@ TEXT_COLUMNS = ("BLEU-4", "ROUGE-L", "CIDEr", "SPICE_approx_100")
 EXAMPLES = 3
 
 
-def speaker_report(world: World, episodes: list[Episode], texts: list[str], rooms: Any,
+def speaker_report(world: World, episodes: list[Episode], texts: list[str], facts: NodeFacts,
                    scorer: NavigatorScorer) -> dict[str, Any]:
     """A speaker's descriptions of `episodes` (one each) measured: text metrics, rooms on path and
-    identical outputs, walkable (with the humans' first instructions as the ceiling), and
-    followability by `scorer`'s navigator."""
-    report = speaker_text_report(episodes, texts, rooms)
-    report["walkable"] = walkable_report(world, episodes, texts)
-    report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes])
+    identical outputs, walkable and the goal (with the humans' first instructions as the
+    ceiling), and followability by `scorer`'s navigator."""
+    report = speaker_text_report(episodes, texts, facts.rooms)
+    report["walkable"] = walkable_report(world, episodes, texts, facts.rooms, facts.seen)
+    report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes],
+                                               facts.rooms, facts.seen)
     labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
                for ep, text in zip(episodes, texts)]
     report["followability"] = scorer.score(labeled)
@@ -85,11 +86,11 @@ def measure(model_dir: Path, world_dir: Path, device: str = "cpu", beam: int = 3
     describer = PathDescriber.from_checkpoints(model_dir / "cmt", model_dir / "speaker", device)
     out["decoding"] = {"beam": beam, "no_repeat_ngram": describer.no_repeat_ngram,
                        "length_penalty": describer.length_penalty}
-    rooms = node_room_types(world_dir)
+    facts = NodeFacts.load(world_dir, world.graphs)
     for split in VAL_SPLITS:
         episodes = world.split(split)
         texts = describer.describe_episodes(world, episodes, beam)
-        report = speaker_report(world, episodes, texts, rooms, scorer)
+        report = speaker_report(world, episodes, texts, facts, scorer)
         report["examples"] = [{"path_id": ep.path_id, "human": ep.instructions[0], "speaker": text}
                               for ep, text in zip(episodes[:EXAMPLES], texts)]
         out["speaker"][split] = report
@@ -268,6 +269,16 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
             mine, human = r["walkable"], r["walkable_human"]
             lines.append(f"| {split} | {mine['first_move_agrees']:.3f} | {human['first_move_agrees']:.3f} | "
                          f"{mine['first_move_unnamed']:.3f} | {mine['complete']:.3f} | {human['complete']:.3f} |")
+    if all("goal_room_named" in r.get("walkable", {}) for r in speaker.values()):
+        lines += ["", "The goal (eval/walkable.py): the room where the text stops is the goal node's; the text "
+                  "names an object where it stops; that object is one the goal node sees.", "",
+                  "| | goal room named (speaker) | (human) | names an object (speaker) | (human) "
+                  "| object seen from the goal (speaker) | (human) |", "|---|---|---|---|---|---|---|"]
+        for split, r in speaker.items():
+            mine, human = r["walkable"], r["walkable_human"]
+            lines.append(" | ".join([f"| {split}", *(f"{m[key]:.3f}" for key in
+                                                     ("goal_room_named", "goal_object_named", "goal_object_visible")
+                                                     for m in (mine, human))]) + " |")
     lines += ["", "Examples (val_unseen):", ""]
     for example in speaker["val_unseen"]["examples"]:
         lines += [f"- path {example['path_id']}: human \"{example['human']}\"; speaker \"{example['speaker']}\""]

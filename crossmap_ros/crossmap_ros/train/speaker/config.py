@@ -25,6 +25,9 @@ class SpeakerRunConfig(RunConfig):
     """One of MASK_SCHEDULES; None (the default) is the features' own: alternating for cmt_o_a,
     causal for raw_actions (resolved on construction, so run.json records the schedule used)."""
     size: str = "small"
+    node_scene: bool = False
+    """Append each path node's scene (model/scene.py: its 36 views pooled) to the speaker's input,
+    so the goal, which has no move, is seen too; False: the paper's CMS (one view per move)."""
     batch_size: int = 32
     updates: int = 2000
     eval_every: int = 250

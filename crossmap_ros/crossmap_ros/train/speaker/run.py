@@ -7,7 +7,8 @@ navigator. This run keeps the CMT frozen and trains only the speaker:
   cmt_o_a      the CMS on o_a(t) of the given CMT, causal and bidirectional masks alternating
   raw_actions  a Speaker-Follower-style speaker on the raw action tokens, causal loss only
 (`--speaker-masks` sets the schedule apart from the features: the o_a CMS causal-only, or the
-raw speaker alternating, for comparisons at equal causal updates.)
+raw speaker alternating, for comparisons at equal causal updates. `--speaker-scene` appends each
+path node's pooled panorama, model/scene.py, so the speaker sees the goal it names.)
 The best checkpoint by mean val SPICE-approx (of val_seen and val_unseen subsets) is kept.
 
 Output folder:
@@ -34,6 +35,7 @@ from crossmap_ros.model.checkpoint import (
 )
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.precision import resolve_precision
+from crossmap_ros.model.scene import scene_dim
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
 from crossmap_ros.train.data import epoch_batches
@@ -77,7 +79,9 @@ class SpeakerRun:
             self.cmt_digest = weights_digest(self.cmt_dir)
             self.features, dim = CMTPathFeatures(model), model.config.hidden
         torch.manual_seed(config.seed)
-        self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps, config.max_tokens)).to(self.device)
+        scenes = scene_dim(self.tables.feature_dim) if config.node_scene else 0
+        self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps, config.max_tokens,
+                                                      scenes)).to(self.device)
         self.optimizer = config.adam(self.speaker)
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
         self.update, self.train_seconds, self.best = 0, 0.0, -1.0
@@ -104,7 +108,7 @@ class SpeakerRun:
             tic = time.perf_counter()
             rows = epoch_batches(len(train), c.batch_size, self.update, c.seed)
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
-                                  train, rows, self.device)
+                                  train, rows, self.device, scene=c.node_scene)
             mode = mode_for(self.update, bidirectional)
             loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
                                   self.precision.used)

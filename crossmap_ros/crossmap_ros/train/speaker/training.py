@@ -26,6 +26,7 @@ from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.config import MAX_TOKENS, SpeakerConfig
 from crossmap_ros.model.language import InstructionTokenizer
 from crossmap_ros.model.precision import autocast
+from crossmap_ros.model.scene import node_scene
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.data import InstructionDataset, StepRecord, teacher_forced
 from crossmap_ros.train.env import WorldTables
@@ -58,16 +59,19 @@ class RawPathFeatures:
         return action_inputs * step_mask.unsqueeze(-1)
 
 
-def speaker_config(size: str, action_dim: int, max_actions: int, max_tokens: int = MAX_TOKENS) -> SpeakerConfig:
-    """Speaker at a named size reading `action_dim`-d features, `max_tokens` wide; `tiny` skips
-    MiniLM (tests)."""
+def speaker_config(size: str, action_dim: int, max_actions: int, max_tokens: int = MAX_TOKENS,
+                   scene_dim: int = 0) -> SpeakerConfig:
+    """Speaker at a named size reading `action_dim`-d features (and `scene_dim`-d node scenes),
+    `max_tokens` wide; `tiny` skips MiniLM (tests)."""
     if size == "tiny":
         return SpeakerConfig(action_dim=action_dim, hidden=32, heads=2, ff_dim=64, layers=1, dropout=0.0,
-                             max_actions=max_actions, word_dim=16, pretrained_words=False, max_tokens=max_tokens)
+                             max_actions=max_actions, word_dim=16, pretrained_words=False, max_tokens=max_tokens,
+                             scene_dim=scene_dim)
     if size not in SPEAKER_SIZES:
         raise ValueError(f"unknown speaker size {size!r}; choose from {SPEAKER_SIZES}")
     base = getattr(SpeakerConfig, size)(action_dim)
-    return dataclasses.replace(base, max_actions=max(base.max_actions, max_actions), max_tokens=max_tokens)
+    return dataclasses.replace(base, max_actions=max(base.max_actions, max_actions), max_tokens=max_tokens,
+                               scene_dim=scene_dim)
 
 
 @dataclass
@@ -90,12 +94,17 @@ def path_record(tables: WorldTables, data: InstructionDataset, rows: Sequence[in
 
 
 def speaker_batch(features: PathFeatures, rec: StepRecord, data: InstructionDataset,
-                  rows: Sequence[int], device: torch.device) -> SpeakerBatch:
-    """Speaker inputs for recorded paths `rec` paired with the instructions of `rows` of `data`."""
+                  rows: Sequence[int], device: torch.device, scene: bool = False) -> SpeakerBatch:
+    """Speaker inputs for recorded paths `rec` paired with the instructions of `rows` of `data`;
+    with `scene`, each node's scene (model/scene.py) appended to its features."""
     action_inputs = torch.from_numpy(rec.action_inputs).to(device)
     step_mask = torch.from_numpy(rec.step_mask).to(device)
     ids, mask = data.text(rows, device)
-    return SpeakerBatch(features(action_inputs, step_mask), step_mask, ids, mask)
+    path = features(action_inputs, step_mask)
+    if scene:
+        scenes = torch.from_numpy(node_scene(rec.views)).to(device) * step_mask.unsqueeze(-1)
+        path = torch.cat([path, scenes.to(path.dtype)], dim=-1)
+    return SpeakerBatch(path, step_mask, ids, mask)
 
 
 def mode_for(update: int, bidirectional: bool) -> str:
@@ -144,7 +153,7 @@ def describe_items(speaker: CrossMapSpeaker, features: PathFeatures, tokenizer: 
                    device: torch.device, beam_size: int = 1) -> list[str]:
     """The speaker's instruction for the reference path of each item in `rows`."""
     rec = path_record(tables, data, rows, max_steps)
-    batch = speaker_batch(features, rec, data, rows, device)
+    batch = speaker_batch(features, rec, data, rows, device, scene=speaker.config.scene_dim > 0)
     return generate_instructions(speaker, tokenizer, batch.features, batch.path_mask, beam_size)
 
 
