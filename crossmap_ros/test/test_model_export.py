@@ -126,6 +126,28 @@ def test_a_reexport_keeps_the_training_provenance_and_remeasures(exported, tmp_p
     assert not (tmp_path / "bad").exists()  # nothing half-written
 
 
+def test_a_new_speaker_beside_the_shipped_navigator_keeps_the_navigators_provenance(exported, tmp_path: Path) -> None:
+    """--provenance-from carries only the parts whose weights are unchanged: a new speaker's
+    command, commit and run are its own, the navigator's stay those of the earlier card."""
+    out, raw = exported["out"], tmp_path / "raw"
+    assert main(["train", "--phase", "speaker", "--speaker-features", "raw_actions", "--speaker-size", "tiny",
+                 "--updates", "2", "--eval-every", "2", "--eval-paths", "4", "--world", str(exported["world"]),
+                 "--out", str(raw), "--no-progress"]) == 0
+    command = "crossmap train --phase speaker --speaker-size tiny (test)"
+    assert main(["export-model", "--checkpoint", str(out / "cmt"), "--speaker", str(raw / "speaker"),
+                 "--world", str(exported["world"]), "--out", str(tmp_path / "new"), "--command", command,
+                 "--commit", "abc1234", "--provenance-from", str(out / "metrics.json")]) == 0
+    before = json.loads((out / "metrics.json").read_text())["provenance"]
+    after = json.loads((tmp_path / "new" / "metrics.json").read_text())["provenance"]
+    assert after["commands"] == [*before["commands"], command]  # the earlier card trained no speaker phase
+    assert after["commit"] == before["commit"] and after["speaker_commit"] == "abc1234"
+    assert after["cmt_run"] == before["cmt_run"] and after["speaker_run"]["dir"] == str(raw.resolve())
+    assert after["reexport_of"]["parts"] == ["cmt"]
+    assert after["storage"]["weights_sha256"]["cmt"] == before["storage"]["weights_sha256"]["cmt"]
+    card = (tmp_path / "new" / "MODEL.md").read_text()
+    assert "`abc1234` (speaker)" in card and "carried over for the navigator," in card
+
+
 def test_a_raw_actions_speaker_pairs_with_a_new_cmt_but_an_o_a_speaker_does_not(exported, tmp_path: Path) -> None:
     """Re-exporting the shipped raw-actions speaker beside a retrained CMT is allowed (it never reads
     o_a); an o_a speaker beside a CMT it did not learn from is refused."""

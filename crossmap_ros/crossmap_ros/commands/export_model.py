@@ -40,7 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--commit", help="git commit the training ran at (default: the current HEAD)")
     parser.add_argument("--provenance-from", type=Path, metavar="METRICS_JSON",
                         help="re-export already exported weights (e.g. the shipped model): keep the training "
-                             "commands, commit and runs of this earlier card's metrics.json, re-measure the rest")
+                             "commands, commit and runs of this earlier card's metrics.json for each part (cmt, "
+                             "speaker) whose weights are unchanged, re-measure the rest; a new part's come "
+                             "from --command, --commit and its run folder")
     parser.add_argument("--beam", type=int, default=3, help="speaker beam size for the card's metrics")
     parser.add_argument("--device", default="cpu")
     parser.set_defaults(func=run)

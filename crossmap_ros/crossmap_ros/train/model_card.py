@@ -151,18 +151,37 @@ def provenance(cmt_src: Path, speaker_src: Path, world_dir: Path, model_dir: Pat
 
 TRAINING_PROVENANCE = ("commands", "commit", "cmt_run", "speaker_run")
 """What a re-export of already exported weights keeps from the earlier card: how they were trained."""
+PARTS = ("cmt", "speaker")
+SPEAKER_COMMAND = "--phase speaker"
+"""How a card's command list tells the speaker's training command from the navigator's."""
 
 
 def carry_training_provenance(prov: dict[str, Any], earlier_card: Path) -> dict[str, Any]:
-    """`prov` of a re-export with the training part of `earlier_card` (its metrics.json), so
-    re-measuring a shipped model keeps the commands, commit and training runs that made it."""
+    """`prov` of a re-export with the training part of `earlier_card` (its metrics.json) for each
+    part whose weights it still ships byte for byte, so re-measuring a shipped model keeps the
+    commands, commit and runs that made it, and a new speaker beside the shipped navigator keeps
+    the navigator's while its own come from this export (`--command`, this commit, its run)."""
     earlier = _read_json(earlier_card).get("provenance")
     if not earlier or any(key not in earlier for key in TRAINING_PROVENANCE):
         raise ValueError(f"{earlier_card}: not a model card's metrics.json (needs provenance with "
                          f"{', '.join(TRAINING_PROVENANCE)})")
-    return {**prov, **{key: earlier[key] for key in TRAINING_PROVENANCE},
-            "reexport_of": {"card": str(earlier_card), "exported_utc": earlier.get("exported_utc"),
-                            "export_commit": earlier.get("export_commit")}}
+    before = earlier.get("storage", {}).get("weights_sha256", {})
+    now = prov["storage"]["weights_sha256"]
+    kept = [part for part in PARTS if before.get(part) == now[part]]
+    if not kept:
+        raise ValueError(f"{earlier_card}: this export ships none of that card's weights (sha256 differ), "
+                         "so there is no training provenance to carry over")
+    carried = {"reexport_of": {"card": str(earlier_card), "exported_utc": earlier.get("exported_utc"),
+                               "export_commit": earlier.get("export_commit"), "parts": kept}}
+    if len(kept) == len(PARTS):
+        return {**prov, **{key: earlier[key] for key in TRAINING_PROVENANCE}, **carried}
+    old_speaker = [c for c in earlier["commands"] if SPEAKER_COMMAND in c]
+    old_cmt = [c for c in earlier["commands"] if SPEAKER_COMMAND not in c]
+    if kept == ["cmt"]:
+        return {**prov, "commands": [*old_cmt, *prov["commands"]], "commit": earlier["commit"],
+                "speaker_commit": prov["commit"], "cmt_run": earlier["cmt_run"], **carried}
+    return {**prov, "commands": [*prov["commands"], *old_speaker], "speaker_commit": earlier["commit"],
+            "speaker_run": earlier["speaker_run"], **carried}
 
 
 def _table(rows: dict[str, dict[str, Any]], columns: tuple[str, ...]) -> list[str]:
@@ -204,7 +223,9 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
              "`crossmap describe` (model/shipped.py). Weights: compact safetensors (model/compact.py); the frozen",
              "MiniLM word table is rebuilt from the installed MiniLM package and checked by its sha256.", "",
              "## How it was made", "", "```bash", *prov["commands"], "```", "",
-             f"- commit: `{prov['commit']}` (exported at `{prov['export_commit']}`"
+             f"- commit: `{prov['commit']}`"
+             + (f" (navigator), `{prov['speaker_commit']}` (speaker)" if prov.get("speaker_commit") else "")
+             + f" (exported at `{prov['export_commit']}`"
              f"{', working tree had uncommitted changes' if prov['export_tree_dirty'] else ''}), {prov['exported_utc']} UTC",
              f"- world: {world['name']}, seed {world['seed']}, {world['houses']} houses "
              f"(`crossmap world make`); {STALE_CHECK_SPLIT} file sha256 `{world[f'{STALE_CHECK_SPLIT}_sha256'][:16]}...`",
@@ -225,7 +246,9 @@ def render_card(prov: dict[str, Any], metrics: dict[str, Any]) -> str:
                if (digests := prov["storage"].get("weights_sha256")) else []),
              f"- reading instructions: {_reading(metrics.get('reading', {}))}",
              *([f"- re-exported from the weights of the card exported {again['exported_utc']} UTC at "
-                f"`{again['export_commit']}`: training provenance carried over, every metric re-measured"]
+                f"`{again['export_commit']}`: training provenance carried over for the "
+                f"{' and '.join({'cmt': 'navigator', 'speaker': 'speaker'}[p] for p in again.get('parts', PARTS))}, "
+                "every metric re-measured"]
                if (again := prov.get("reexport_of")) else []), "",
              "## Navigator (full splits, greedy, reference R2R metrics, the exported weights)", ""]
     lines += _table(metrics["navigator"], NAV_COLUMNS)
