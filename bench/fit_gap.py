@@ -19,7 +19,7 @@ from pathlib import Path
 
 import torch
 
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.world import World
 
 SPLITS = ("train", "val_seen", "val_unseen")

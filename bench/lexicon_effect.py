@@ -5,7 +5,7 @@ through the lexicon with general knowledge (model/knowledge.py: WordNet).
     .venv/bin/python bench/lexicon_effect.py --world artifacts/world \
         --checkpoint crossmap_ros/crossmap_ros/weights/embedded/cmt [--split val_unseen] [--vocabulary held_out]
 
-Same rollouts as the model card's (train/scoring.NavigatorScorer, greedy, full split); the copies
+Same rollouts as the model card's (eval/rollouts/scoring.NavigatorScorer, greedy, full split); the copies
 are world/robustness.rewritten_episodes (seed 0), so with the held-out vocabulary the numbers match
 `crossmap world robustness`. `--split val_seen --vocabulary augment` is the development measure:
 the training-side vocabulary on the seen split, never the held-out words or val_unseen.
@@ -21,7 +21,7 @@ import torch
 
 from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.model.lexicon import load_lexicon
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.robustness import rewritten_episodes
 from crossmap_ros.world.spoken import AUGMENT, HELD_OUT, REWRITES
 from crossmap_ros.world.world import World

@@ -4,7 +4,7 @@
 
 The `synonyms` robustness copy (world/robustness.py) replaces room names, verbs and stop phrases
 at once. Here each kind is replaced alone, with the same HELD_OUT vocabulary and seed, and every
-copy is scored by the reference metrics as `crossmap eval` scores a split (train/scoring.py).
+copy is scored by the reference metrics as `crossmap eval` scores a split (eval/rollouts/scoring.py).
 Default checkpoint: the shipped navigator; default world: artifacts/world.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from crossmap_ros.model.shipped import default_checkpoint
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.instructions import ROOM_WORDS
 from crossmap_ros.world.robustness import rewritten_episodes
 from crossmap_ros.world.spoken import HELD_OUT

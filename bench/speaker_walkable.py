@@ -22,7 +22,7 @@ import torch
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.train.model_card import speaker_report
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.rooms import node_room_types
 from crossmap_ros.world.world import World
 

@@ -18,7 +18,7 @@ from crossmap_ros.model.compact import StoredWeightsError, minilm_word_digest
 from crossmap_ros.model.export import export_pair
 from crossmap_ros.model.language import load_minilm_embeddings
 from crossmap_ros.model.shipped import ENV_VAR, ShippedModelMissing, default_checkpoint, default_speaker
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.procedural import generate_world
 from crossmap_ros.world.spoken import REWRITES
 from crossmap_ros.world.world import World

@@ -19,7 +19,7 @@ from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
-from crossmap_ros.train.scoring import robot_path
+from crossmap_ros.eval.rollouts.scoring import robot_path
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)

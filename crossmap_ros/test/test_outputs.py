@@ -62,7 +62,7 @@ def test_eval_checks_out_before_scoring(tmp_path: Path, monkeypatch: pytest.Monk
     assert main(["eval", "--connectivity", str(tmp_path), "--episodes", str(tmp_path / "R2R_x.json"),
                  "--trajectories", str(traj), "--out", str(blocker / "eval.json")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
-    monkeypatch.setattr("crossmap_ros.train.evaluate.run_agent_eval", _never)
+    monkeypatch.setattr("crossmap_ros.eval.rollouts.agents.run_agent_eval", _never)
     (tmp_path / "taken.metrics.json").mkdir()
     assert main(["eval", "--agent", "shortest", "--world", str(tmp_path), "--split", "val_unseen",
                  "--out", str(tmp_path / "taken.json")]) == 2

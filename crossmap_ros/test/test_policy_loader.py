@@ -24,8 +24,8 @@ from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
-from crossmap_ros.train.evaluate import run_agent_eval
-from crossmap_ros.train.scoring import robot_path
+from crossmap_ros.eval.rollouts.agents import run_agent_eval
+from crossmap_ros.eval.rollouts.scoring import robot_path
 from crossmap_ros.world.world import World
 
 torch.set_num_threads(1)

@@ -63,7 +63,7 @@ def test_shipped_model_is_small_and_documented(shipped: Path) -> None:
 
 def test_shipped_model_keeps_its_success_rate(shipped: Path, card: dict, world_dir: Path) -> None:
     from crossmap_ros.model.describe import PathDescriber
-    from crossmap_ros.train.scoring import NavigatorScorer
+    from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)
@@ -101,7 +101,7 @@ def test_the_shipped_onnx_step_equals_torch_on_recorded_episodes(shipped: Path, 
     from crossmap_ros.model.inference import NavigationPolicy
     from crossmap_ros.train.data import InstructionDataset
     from crossmap_ros.train.env import WorldTables
-    from crossmap_ros.train.scoring import robot_path
+    from crossmap_ros.eval.rollouts.scoring import robot_path
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)
@@ -126,7 +126,7 @@ def test_the_shipped_onnx_step_equals_torch_on_recorded_episodes(shipped: Path, 
 def test_the_navigator_as_it_runs_keeps_the_success_rate(shipped: Path, card: dict, world_dir: Path) -> None:
     """The stale check through the robot's own step and defaults (precision and runtime auto)."""
     from crossmap_ros.model.inference import NavigationPolicy
-    from crossmap_ros.train.scoring import robot_score
+    from crossmap_ros.eval.rollouts.scoring import robot_score
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)

@@ -64,8 +64,8 @@ def run_eval(args: argparse.Namespace) -> int:
 
 def run_agent_eval(args: argparse.Namespace) -> int:
     """Roll out a checkpoint or reference agent on --world's --split; print the aggregate."""
-    from crossmap_ros.train.evaluate import metrics_path
-    from crossmap_ros.train.evaluate import run_agent_eval as evaluate_agent
+    from crossmap_ros.eval.rollouts.agents import metrics_path
+    from crossmap_ros.eval.rollouts.agents import run_agent_eval as evaluate_agent
 
     if args.world is None or args.out is None:
         raise ValueError("--checkpoint and --agent need --world and --out")

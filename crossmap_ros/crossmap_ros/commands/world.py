@@ -137,7 +137,7 @@ def _robustness(args: argparse.Namespace) -> int:
     for name, path in write_robustness_world(args.world, args.out, args.split).items():
         print(f"wrote split {name}: {path}")
     if args.checkpoint is not None:
-        from crossmap_ros.train.robustness_eval import robustness_table, score_robustness
+        from crossmap_ros.eval.rollouts.robustness import robustness_table, score_robustness
 
         report = score_robustness(args.out, args.checkpoint, args.split, args.device)
         (args.out / "robustness.json").write_text(json.dumps(report, indent=1))

@@ -29,7 +29,7 @@ from crossmap_ros.model.compact import minilm_word_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.model.hardware import cpu_model_and_flags
 from crossmap_ros.model.shipped import STALE_CHECK_RULE, STALE_CHECK_SPLIT, stale_check_rows
-from crossmap_ros.train.scoring import NavigatorScorer
+from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
 from crossmap_ros.world.procedural.rooms import node_room_types
 from crossmap_ros.world.r2r import Episode
 from crossmap_ros.world.robustness import rewritten_episodes

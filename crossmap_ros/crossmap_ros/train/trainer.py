@@ -32,7 +32,7 @@ from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, plot_curves
 from crossmap_ros.train.augment import augment_dataset, for_update, lexicon_texts
 from crossmap_ros.train.data import epoch_batches
 from crossmap_ros.train.env import NavEnv
-from crossmap_ros.train.evaluate import policy_trajectories, score
+from crossmap_ros.eval.rollouts.agents import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, pretrain_loss
 from crossmap_ros.train.run_folder import RunFolder
 from crossmap_ros.train.time_budget import TimeBudget

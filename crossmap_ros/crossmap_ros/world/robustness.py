@@ -8,7 +8,7 @@ spoken = all three) with the HELD_OUT vocabulary, which training augmentation ne
 path ids, paths and headings; only the words change. Each is scored like any split:
   crossmap eval --checkpoint C --world OUT --split val_unseen_synonyms --out FILE
 With --checkpoint the command also scores the original split and every copy
-(train/robustness_eval.py) and prints the SR drops.
+(eval/rollouts/robustness.py) and prints the SR drops.
 """
 
 from __future__ import annotations

@@ -56,7 +56,7 @@ from crossmap_ros.train.dbt.data import (
     speaker_rows_mask, spice_filter, success_mask, synthetic_dataset,
 )
 from crossmap_ros.train.env import NavEnv
-from crossmap_ros.train.evaluate import policy_trajectories, score
+from crossmap_ros.eval.rollouts.agents import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
 from crossmap_ros.train.rollout import rollout
 from crossmap_ros.train.run_folder import RunFolder

@@ -24,7 +24,7 @@ from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.precision import autocast, resolve_precision
 from crossmap_ros.train.data import InstructionDataset, InstructionItem
 from crossmap_ros.train.env import NavEnv, WorldTables
-from crossmap_ros.train.evaluate import policy_trajectories
+from crossmap_ros.eval.rollouts.agents import policy_trajectories
 from crossmap_ros.world.r2r import Episode
 
 

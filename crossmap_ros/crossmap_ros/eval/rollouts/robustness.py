@@ -13,7 +13,7 @@ from crossmap_ros.world.spoken import REWRITES
 
 def score_robustness(world_dir: Path, checkpoint: Path, split: str = "val_unseen", device: str = "cpu") -> dict[str, Any]:
     """Aggregate metrics of `checkpoint` on `split` and its rewritten copies in the linked world."""
-    from crossmap_ros.train.scoring import NavigatorScorer
+    from crossmap_ros.eval.rollouts.scoring import NavigatorScorer
     from crossmap_ros.world.world import World
 
     world = World.load(world_dir)
