@@ -20,6 +20,7 @@ from crossmap_ros.model.checkpoint import weights_digest
 from crossmap_ros.model.describe import PathDescriber
 from crossmap_ros.train import losses as losses_module
 from crossmap_ros.train.data import stream_rows
+from crossmap_ros.train import driver as driver_module
 from crossmap_ros.train.dbt import run as dbt_module
 from crossmap_ros.train.dbt.run import DBTRun
 from crossmap_ros.train.dbt.config import DBTConfig, dbt_preset
@@ -107,7 +108,7 @@ def test_speaker_learns_only_from_rows_that_pass_the_route_filter(world_dir: Pat
     run = DBTRun(dbt_preset("tiny", lam=101.0), world_dir, tmp_path / "r", progress=False)
 
     def spy(speaker, batch, *args, **kwargs):
-        seen.append((run.state.update, batch.features.shape[0]))
+        seen.append((run.counters.update, batch.features.shape[0]))
         return real_loss(speaker, batch, *args, **kwargs)
 
     monkeypatch.setattr(dbt_module, "speaker_loss", spy)
@@ -145,7 +146,7 @@ def test_teacher_executed_steps_never_feed_the_speaker(world_dir: Path, tmp_path
     real_batch = dbt_module.speaker_batch
 
     def batch_spy(features, rec, data, rows, device):
-        if run.state.update >= run.config.pretrain_updates:
+        if run.counters.update >= run.config.pretrain_updates:
             fed.append((rec, list(rows)))
         return real_batch(features, rec, data, rows, device)
 
@@ -213,7 +214,7 @@ def test_type2_masks_the_path_only_in_pretraining(world_dir: Path, tmp_path: Pat
     phases: list[int] = []
     real = run.cmt.sample_path_mask
     monkeypatch.setattr(run.cmt, "sample_path_mask",
-                        lambda *a, **k: phases.append(run.config.epoch_of(run.state.update)) or real(*a, **k))
+                        lambda *a, **k: phases.append(run.config.epoch_of(run.counters.update)) or real(*a, **k))
     run.run()
     assert phases == [0] * run.config.pretrain_updates
 
@@ -224,20 +225,20 @@ def test_resume_continues_exactly(world_dir: Path, tmp_path: Path, lam0: DBTRun,
     for stop_at in (2, 6):  # in pre-training, then inside DBT epoch 1 (pools in the state)
         run = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                      resume=True)
-        budget = SimpleNamespace(spent=lambda run=run, stop_at=stop_at: run.state.update >= stop_at)
+        budget = SimpleNamespace(spent=lambda run=run, stop_at=stop_at: run.counters.update >= stop_at)
         with monkeypatch.context() as patch:
-            patch.setattr(dbt_module, "TimeBudget", lambda max_minutes, budget=budget: budget)
+            patch.setattr(driver_module, "TimeBudget", lambda max_minutes, budget=budget: budget)
             assert run.run() == {}
-        assert run.state.update == stop_at
+        assert run.counters.update == stop_at
         if stop_at == 2:  # a state file from before the human-row cursor: derived from the update
-            state_file = tmp_path / "split" / "last" / "dbt_state.json"
+            state_file = tmp_path / "split" / "last" / "run_state.json"
             saved = json.loads(state_file.read_text())
-            assert saved["state"].pop("human_rows_used") == 2 * run.config.batch_size
+            assert saved["phase"].pop("human_rows_used") == 2 * run.config.batch_size
             state_file.write_text(json.dumps(saved))
     resumed = DBTRun(dbt_preset("tiny", lam=0.0), world_dir, tmp_path / "split", progress=False,
                           resume=True)
     resumed.run()
-    assert resumed.state.update == whole.state.update
+    assert resumed.counters.update == whole.counters.update
     for part in ("cmt", "cmt/speaker"):
         a = load_file(str(whole.folder.out / part / "model.safetensors"))
         b = load_file(str(tmp_path / "split" / part / "model.safetensors"))
@@ -257,7 +258,7 @@ def test_speaker_gt_paths_keep_the_cms_learning_when_no_rollout_passes(world_dir
     real_batch = dbt_module.speaker_batch
 
     def batch_spy(features, rec, data, rows, device):
-        if run.state.update >= run.config.pretrain_updates:
+        if run.counters.update >= run.config.pretrain_updates:
             fed.append((rec.step_mask.shape[0], list(rows)))
         return real_batch(features, rec, data, rows, device)
 

@@ -74,8 +74,8 @@ def test_resume_continues_exactly(world_dir: Path, cmt_dir: Path, tmp_path: Path
                    max_minutes=0.0).run()
         pieces += 1
     assert pieces == config.updates
-    a = load_file(str(tmp_path / "whole" / "last" / "model.safetensors"))
-    b = load_file(str(tmp_path / "split" / "last" / "model.safetensors"))
+    a = load_file(str(tmp_path / "whole" / "last" / "speaker" / "model.safetensors"))
+    b = load_file(str(tmp_path / "split" / "last" / "speaker" / "model.safetensors"))
     for name in a:
         torch.testing.assert_close(a[name], b[name], msg=name)
     assert _rows(tmp_path / "whole" / "train.csv") == [
@@ -140,7 +140,7 @@ def test_the_speakers_window_is_a_run_field(world_dir: Path, tmp_path: Path) -> 
 def test_resume_with_fewer_updates_ends_a_time_boxed_run(world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "boxed"
     run = SpeakerRun(SpeakerRunConfig(**TINY), world_dir, out, cmt_dir, progress=False, max_minutes=0.0)
-    assert run.run() == {} and run.update == 1  # out of time: resumable, no results yet
+    assert run.run() == {} and run.counters.update == 1  # out of time: resumable, no results yet
     assert main(["train", "--phase", "speaker", "--world", str(world_dir), "--out", str(out), "--resume",
                  "--updates", "1", "--no-progress"]) == 0
     assert json.loads((out / "results.json").read_text())["updates"] == 1

@@ -56,8 +56,8 @@ def test_resume_continues_identically(world_dir: Path, tmp_path: Path) -> None:
     assert main([*args, "--out", str(straight), "--updates", "12"]) == 0
     assert main([*args, "--out", str(split), "--updates", "8"]) == 0
     assert main([*args, "--out", str(split), "--updates", "12", "--resume"]) == 0
-    a = load_file(str(straight / "last" / "model.safetensors"))
-    b = load_file(str(split / "last" / "model.safetensors"))
+    a = load_file(str(straight / "last" / "policy" / "model.safetensors"))
+    b = load_file(str(split / "last" / "policy" / "model.safetensors"))
     assert all((a[k] == b[k]).all() for k in a)
     assert _losses(straight) == _losses(split)
 
@@ -70,7 +70,7 @@ def test_resume_uses_the_learning_rate_it_is_given(world_dir: Path, tmp_path: Pa
             "--checkpoint-every", "4"]
     assert main([*args, "--updates", "4", "--lr", "1e-3"]) == 0
     assert main([*args, "--updates", "8", "--lr", "1e-4", "--resume"]) == 0
-    groups = json.loads((out / "last" / "optimizer.json").read_text())["param_groups"]
+    groups = json.loads((out / "last" / "policy" / "optimizer.json").read_text())["param_groups"]
     assert [g["lr"] for g in groups] == [1e-4] * len(groups)
     assert json.loads((out / "run.json").read_text())["train_config"]["lr"] == 1e-4
 

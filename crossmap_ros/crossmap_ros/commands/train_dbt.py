@@ -83,6 +83,6 @@ def run_dbt(args: argparse.Namespace) -> int:
     if results:
         print(json.dumps({k: results[k] for k in ("navigation", "speaker")}, indent=1))
     else:
-        print(json.dumps({"stopped_at_update": run.state.update, "resume": "add --resume",
+        print(json.dumps({"stopped_at_update": run.counters.update, "resume": "add --resume",
                           "config": config.to_dict()}, indent=1))
     return 0

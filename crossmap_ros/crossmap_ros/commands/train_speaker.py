@@ -59,6 +59,6 @@ def run_speaker(args: argparse.Namespace) -> int:
     if results:
         print(json.dumps(results["speaker"], indent=1))
     else:
-        print(json.dumps({"stopped_at_update": run.update, "resume": "add --resume",
+        print(json.dumps({"stopped_at_update": run.counters.update, "resume": "add --resume",
                           "config": config.to_dict()}, indent=1))
     return 0

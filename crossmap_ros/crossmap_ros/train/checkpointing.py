@@ -1,16 +1,13 @@
-"""Resumable training state and exported policies, in model/checkpoint.py's safetensors + JSON format.
+"""RNG states for exact resume (train/driver.py writes last/) and exported policies, in
+model/checkpoint.py's safetensors + JSON format.
 
-`<out>/last/`: model + optimizer (rank 0) and trainer_state.json (counters and rank 0's RNG
-states); every other rank r writes its RNG states to `rng_rank<r>.json`, so a resumed run
-continues exactly where it stopped. `<out>/best/`: a plain model checkpoint (what the navigator
-and `crossmap eval --checkpoint` load through model/policy_loader.load_policy) whose
+`<out>/best/` (nav), `cmt/` (DBT), `speaker/`: a plain model checkpoint (what the navigator and
+`crossmap eval --checkpoint` load through model/policy_loader.load_policy) whose
 trainer_state.json says how it was trained (ablation, max_steps: its inference contract).
 """
 
 from __future__ import annotations
 
-import json
-import shutil
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -18,18 +15,9 @@ from typing import Any
 import torch
 from torch import nn
 
-from crossmap_ros.model.checkpoint import (
-    load_weights,
-    load_optimizer_state,
-    load_trainer_state,
-    read_json,
-    save_checkpoint,
-)
+from crossmap_ros.model.checkpoint import save_checkpoint
 from crossmap_ros.model.lexicon import write_lexicon
 from crossmap_ros.outputs import atomic_dir
-
-STATE_FILE = "trainer_state.json"
-"""The file of a resumable state folder that holds its counters and RNG states (model/checkpoint.py)."""
 
 
 def rng_state(generator: torch.Generator) -> dict[str, list[int]]:
@@ -45,36 +33,6 @@ def set_rng_state(state: dict[str, list[int]], generator: torch.Generator) -> No
     generator.set_state(torch.tensor(state["generator"], dtype=torch.uint8))
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state(torch.tensor(state["cuda"], dtype=torch.uint8))
-
-
-def save_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimizer,
-               counters: dict[str, Any], generator: torch.Generator, rank: int) -> None:
-    """Rank r > 0 writes its RNG file first (rank 0 renames the folder after a barrier)."""
-    if rank == 0:
-        with atomic_dir(directory) as tmp:
-            save_checkpoint(tmp, model, optimizer, {"counters": counters, "rng": rng_state(generator)})
-            for extra in directory.glob("rng_rank*.json"):
-                shutil.copy(extra, tmp / extra.name)
-    else:
-        directory.mkdir(parents=True, exist_ok=True)
-        (directory / f"rng_rank{rank}.json").write_text(json.dumps(rng_state(generator)))
-
-
-def load_state(directory: Path, model: nn.Module, optimizer: torch.optim.Optimizer,
-               generator: torch.Generator, rank: int, device: torch.device) -> dict[str, Any]:
-    """Restore weights, optimizer and this rank's RNGs; returns the counters."""
-    state = load_trainer_state(directory)
-    load_weights(directory, model)
-    load_optimizer_state(directory, optimizer, device)
-    if rank == 0:
-        rng = state["rng"]
-    else:
-        path = directory / f"rng_rank{rank}.json"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: resume with as many processes as the run was started with")
-        rng = read_json(path)
-    set_rng_state(rng, generator)
-    return state["counters"]
 
 
 def save_policy(directory: Path, model: nn.Module, train_info: dict[str, Any],

@@ -3,7 +3,7 @@
 One process or many under torchrun (gradients averaged, rank 0 logs and saves). Output folder:
   run.json            what was trained (model, ablation, configs, world)
   train.csv eval.csv  losses / greedy-evaluation metrics per update; curves.png plots both
-  last/               resumable state (`--resume`), written every `checkpoint_every` updates
+  last/               resumable state (`--resume`, train/driver.py), every `checkpoint_every` updates
   best/               the policy with the best val_unseen `select_metric` (periodic evaluation)
   results.json        full-split metrics of best/ at the end; trajectories_<split>.json
 """
@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -21,24 +19,25 @@ from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from crossmap_ros.model.policy_loader import load_policy
-from crossmap_ros.model.precision import autocast, grad_scaler, resolve_precision
+from crossmap_ros.model.checkpoint import read_json
+from crossmap_ros.model.precision import grad_scaler
 from crossmap_ros.train import distributed as dist_utils
-from crossmap_ros.train.checkpointing import STATE_FILE, load_state, save_policy, save_state
+from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.curves import EVAL_FIELDS, TRAIN_FIELDS, plot_curves
 from crossmap_ros.train.augment import augment_dataset, for_update, lexicon_texts
 from crossmap_ros.train.data import epoch_batches
+from crossmap_ros.train.driver import LegacyState, Phase, Step
 from crossmap_ros.train.env import NavEnv
 from crossmap_ros.eval.rollouts.agents import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, pretrain_loss
-from crossmap_ros.train.run_folder import RunFolder
-from crossmap_ros.train.time_budget import TimeBudget
 from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
+POLICY = "policy"
+"""The folder of last/ that holds the policy and its optimizer."""
 
 
 @dataclass
@@ -77,14 +76,20 @@ def train(config: TrainConfig, options: RunOptions) -> dict[str, Any]:
         dist_utils.teardown(info)
 
 
-class Trainer:
-    """State of one run; `run()` trains, checkpoints, evaluates and writes the results."""
+class Trainer(Phase):
+    """The nav phase of the run driver (train/driver.py): pre-training, then sampled fine-tuning."""
+
+    name = "train"
+    log_fields = {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}
+    finish_when_stopped = True
+    legacy_state = "trainer_state.json"
 
     def __init__(self, config: TrainConfig, options: RunOptions, device: torch.device,
                  info: dist_utils.DistInfo) -> None:
-        self.config, self.options, self.device, self.info = config, options, device, info
-        self.out = Path(options.out)
-        self.folder = RunFolder(self.out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, STATE_FILE)
+        super().__init__(config, Path(options.out), device, options.resume, options.max_minutes,
+                         options.progress, info)
+        self.config: TrainConfig = config
+        self.options, self.out = options, Path(options.out)
         setup = TrainingWorld.load(options.world, ("train",), options.ablation, config.max_tokens,
                                    optional_splits=VAL_SPLITS)
         self.world, self.tables, self.data = setup.world, setup.tables, setup.data
@@ -99,13 +104,7 @@ class Trainer:
         torch.manual_seed(config.seed * 1000 + 1 + info.rank)  # per-rank dropout streams
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7 + info.rank)
         self.optimizer = config.adam(self.model)
-        self.precision = resolve_precision(config.precision, device)
-        """What `config.precision` computes in on this machine (run.json and results.json say it)."""
-        if info.is_main:
-            self.precision.announce()
         self.scaler = grad_scaler(self.precision.used, device)
-        self.update = 0
-        self.train_seconds = 0.0
         self.best = -1.0
         self.eval_rows = {split: self._eval_rows(len(self.data[split])) for split in VAL_SPLITS
                           if split in self.data}
@@ -121,91 +120,48 @@ class Trainer:
     def select_split(self) -> str:
         return "val_unseen" if "val_unseen" in self.data else "val_seen"
 
-    # ----- lifecycle ---------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        if self.folder.resumable(self.options.resume):
-            self._resume()
-        elif self.info.is_main:
-            self.folder.clear()
-        self.train_log = self.eval_log = None
-        if self.info.is_main:  # the effective config (a resume may extend updates or phases)
-            self._write_run_json()
-            logs = self.folder.open_logs()
-            self.train_log, self.eval_log = logs["train.csv"], logs["eval.csv"]
-        self._loop()
-        return self._final_evaluation()
+    # ----- the driver's hooks ------------------------------------------------------------
+    @property
+    def total_updates(self) -> int:
+        return self.config.updates
 
-    def _write_run_json(self) -> None:
-        run = {
+    def modules(self) -> dict[str, tuple[torch.nn.Module, torch.optim.Optimizer]]:
+        return {POLICY: (self.model, self.optimizer)}
+
+    def run_record(self) -> dict[str, Any]:
+        """The effective config (a resume may extend updates or phases)."""
+        return {
             "model": self.options.model, "ablation": self.options.ablation,
             "world": str(Path(self.options.world).resolve()), "world_size": self.info.world_size,
             "train_config": self.config.to_dict(), "model_config": self.model_config.to_dict(),
             "precision": self.precision.to_dict(),
         }
-        self.folder.write_run(run)
 
-    def _resume(self) -> None:
-        counters = load_state(self.folder.last, self.model, self.optimizer, self.generator,
-                              self.info.rank, self.device)
-        self.config.apply_adam_settings(self.optimizer)
-        self.update = counters["update"]
-        self.train_seconds = counters["train_seconds"]
-        self.best = counters["best"]
-        if self.info.is_main:
-            self.folder.truncate_logs(self.update)
+    def extra_state(self) -> dict[str, Any]:
+        return {"best": self.best}
 
-    def _checkpoint(self) -> None:
-        counters = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best}
-        if not self.info.is_main:  # other ranks' RNG files first: rank 0 moves them into place
-            save_state(self.folder.last, self.model, self.optimizer, counters, self.generator, self.info.rank)
-        dist_utils.barrier(self.info)
-        if self.info.is_main:
-            save_state(self.folder.last, self.model, self.optimizer, counters, self.generator, 0)
-        dist_utils.barrier(self.info)
+    def load_extra_state(self, state: dict[str, Any]) -> None:
+        self.best = state["best"]
 
-    # ----- training ----------------------------------------------------------------------
-    def _loop(self) -> None:
-        """Train until `updates`, the time budget, or SIGTERM/SIGINT (all end with a checkpoint)."""
-        c = self.config
-        budget = TimeBudget(self.options.max_minutes)
-        interrupted = []
-        previous = {sig: signal.signal(sig, lambda *_: interrupted.append(True))
-                    for sig in (signal.SIGTERM, signal.SIGINT)}
-        bar = tqdm(total=c.updates, initial=self.update, desc="train", mininterval=5.0,
-                   disable=not (self.info.is_main and self.options.progress))
+    def read_legacy(self, last: Path) -> LegacyState:
+        """last/ before the driver: the policy at its top, trainer_state.json {"counters", "rng"}."""
+        saved = read_json(last / self.legacy_state)
+        counters = saved["counters"]
+        state = {"update": counters["update"], "train_seconds": counters["train_seconds"],
+                 "phase": {"best": counters["best"]}, "rng": saved["rng"]}
+        return LegacyState(state, {POLICY: last})
+
+    def before_loop(self) -> bool:
         self.model.train()
-        while self.update < c.updates:
-            tic = time.perf_counter()
-            loss, phase = self._train_step()
-            self.update += 1
-            seconds = time.perf_counter() - tic
-            self.train_seconds += seconds
-            loss = dist_utils.all_mean(loss, self.info, self.device)
-            bar.update(1)
-            bar.set_postfix(phase=phase, loss=f"{loss:.3f}")
-            if self.train_log is not None and (self.update % c.log_every == 0 or self.update == c.updates):
-                eps = c.batch_size * self.info.world_size / max(seconds, 1e-9)
-                self.train_log.append({"update": self.update, "phase": phase, "loss": f"{loss:.5f}",
-                                       "episodes_per_s": f"{eps:.2f}", "train_seconds": f"{self.train_seconds:.1f}"})
-            out_of_time = budget.spent()
-            stop = dist_utils.any_true(out_of_time or bool(interrupted), self.info, self.device)
-            if self.update % c.eval_every == 0 or self.update == c.updates or stop:
-                self._periodic_evaluation()
-            if self.update % c.checkpoint_every == 0 or self.update == c.updates or stop:
-                self._checkpoint()
-            if stop:
-                break
-        bar.close()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        return False
 
-    def _train_step(self) -> tuple[float, str]:
-        c, info = self.config, self.info
-        data = for_update(self.data["train"], self.update)
-        rows = epoch_batches(len(data), c.batch_size * info.world_size, self.update, c.seed)
+    def step(self) -> Step:
+        c, info, update = self.config, self.info, self.counters.update
+        data = for_update(self.data["train"], update)
+        rows = epoch_batches(len(data), c.batch_size * info.world_size, update, c.seed)
         rows = rows[info.rank * c.batch_size : (info.rank + 1) * c.batch_size]
-        phase = "pretrain" if self.update < c.pretrain_updates else "finetune"
-        with autocast(self.precision.used, self.device):
+        phase = "pretrain" if update < c.pretrain_updates else "finetune"
+        with self.autocast():
             if phase == "pretrain":
                 loss = pretrain_loss(self.model, self.env, data, rows, self.device, c.mask_prob,
                                      c.mask_weight, self.generator)
@@ -219,14 +175,28 @@ class Trainer:
         c.clip_gradients(self.model)
         self.scaler.step(self.optimizer)
         self.scaler.update()
-        return float(loss.item()), phase
+        mean = dist_utils.all_mean(float(loss.item()), info, self.device)
+        return Step({"phase": phase, "loss": f"{mean:.5f}"}, {"phase": phase, "loss": f"{mean:.3f}"})
+
+    def train_row(self, step: Step, seconds: float) -> dict[str, Any] | None:
+        c, update = self.config, self.counters.update
+        if update % c.log_every != 0 and update != c.updates:
+            return None
+        eps = c.batch_size * self.info.world_size / max(seconds, 1e-9)
+        return {**(step.row or {}), "episodes_per_s": f"{eps:.2f}"}
+
+    def after_step(self, stop: bool) -> bool:
+        update = self.counters.update
+        if update % self.config.eval_every == 0 or update == self.config.updates or stop:
+            self._periodic_evaluation()
+        return False
 
     # ----- evaluation --------------------------------------------------------------------
     def _evaluate(self, model: torch.nn.Module, rows: dict[str, np.ndarray | None]) -> dict[str, Any]:
         """Greedy metrics (and trajectories) per split; every rank takes part."""
         out = {}
         for split, split_rows in rows.items():
-            with autocast(self.precision.used, self.device):
+            with self.autocast():
                 trajectories = policy_trajectories(model, self.env, self.data[split], self.device,
                                                    self.config.eval_batch_size, split_rows, self.info)
             summary, _ = score(self.world, split, trajectories)
@@ -241,12 +211,12 @@ class Trainer:
             self.best = metric
         if self.info.is_main:
             for split, res in results.items():
-                self.eval_log.append({"update": self.update, "split": split,
-                                      "train_seconds": f"{self.train_seconds:.1f}",
-                                      **{k: f"{v:.4f}" for k, v in res["metrics"].items()}})
+                self.logs["eval.csv"].append({"update": self.counters.update, "split": split,
+                                              "train_seconds": f"{self.counters.train_seconds:.1f}",
+                                              **{k: f"{v:.4f}" for k, v in res["metrics"].items()}})
             if improved:
                 save_policy(self.out / "best", self.model,
-                            {"update": self.update, "split": self.select_split,
+                            {"update": self.counters.update, "split": self.select_split,
                              "metrics": results[self.select_split]["metrics"],
                              "ablation": self.options.ablation, "max_steps": self.config.max_steps},
                             *self._lexicon_source)
@@ -263,7 +233,7 @@ class Trainer:
                 f"R2R_train.json of {Path(self.options.world).resolve()}"
                 + (f" with language augmentation {augment}" if augment > 0 else ""))
 
-    def _final_evaluation(self) -> dict[str, Any]:
+    def finish(self) -> dict[str, Any]:
         """Full val splits with the best policy; writes results.json and the trajectories."""
         dist_utils.barrier(self.info)
         best = load_policy(self.out / "best", self.device)
@@ -271,7 +241,7 @@ class Trainer:
         summary = {
             "model": self.options.model, "ablation": self.options.ablation,
             "best_update": best.train_info["update"],
-            "updates": self.update, "train_seconds": round(self.train_seconds, 1),
+            "updates": self.counters.update, "train_seconds": round(self.counters.train_seconds, 1),
             "world_size": self.info.world_size, "batch_size": self.config.batch_size,
             "precision": self.precision.to_dict(),
             "splits": {split: res["metrics"] for split, res in results.items()},

@@ -25,7 +25,8 @@ is `eval.spice_approx` (a SPICE-style tuple F-score, not official SPICE), on 0..
 
 Output folder:
   run.json, train.csv (per update), epochs.csv (per epoch: filter counts, CMS and CMT val scores)
-  last/  resumable: cmt/ and speaker/ (safetensors + JSON), dbt_state.json (counters, pools, RNG)
+  last/  resumable (train/driver.py): cmt/ and speaker/ (safetensors + JSON), run_state.json
+         (counters, pools, RNG)
   cmt/   the final policy (`crossmap eval --checkpoint`); cmt/speaker/ its speaker (`crossmap describe`)
   results.json  final CMT metrics and speaker text scores on fixed val subsets
 """
@@ -33,7 +34,6 @@ Output folder:
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -44,13 +44,13 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from crossmap_ros.model.checkpoint import load_model, load_optimizer_state, save_checkpoint, weights_digest
-from crossmap_ros.model.precision import autocast, resolve_precision
+from crossmap_ros.model.checkpoint import read_json, save_checkpoint, weights_digest
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
+from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset, StepRecord, epoch_batches, stream_rows
 from crossmap_ros.train.dbt.config import DBTConfig
+from crossmap_ros.train.driver import LegacyState, Phase, Step
 from crossmap_ros.train.dbt.data import (
     HumanSubset, Synthetic, augmentation_allowed, choose, human_subset, label_pairs, labeled_rows, paths_dataset,
     speaker_rows_mask, spice_filter, success_mask, synthetic_dataset,
@@ -59,8 +59,6 @@ from crossmap_ros.train.env import NavEnv
 from crossmap_ros.eval.rollouts.agents import policy_trajectories, score
 from crossmap_ros.train.losses import finetune_loss, finetune_rollout_loss, pretrain_loss
 from crossmap_ros.train.rollout import rollout
-from crossmap_ros.train.run_folder import RunFolder
-from crossmap_ros.train.time_budget import TimeBudget
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config, speaker_loss,
@@ -80,9 +78,9 @@ EPOCH_FIELDS = ("epoch", "update", "gt_generated", "gt_passed", "gt_spice_mean",
 
 @dataclass
 class DBTState:
-    """Everything besides weights that a resumed run needs (JSON)."""
+    """Everything besides weights, counters and RNGs that a resumed run needs (JSON; the driver
+    keeps the update counter and the training time)."""
 
-    update: int = 0
     human_rows_used: int = 0
     """Human train rows drawn so far: the cursor into one stream of seeded permutations
     (`data.stream_rows`), so a smaller human share in fine-tuning moves on to unseen rows. A
@@ -95,27 +93,26 @@ class DBTState:
     gt_pool: list[dict] = field(default_factory=list)
     aug_pool: list[dict] = field(default_factory=list)
     epoch_info: dict[str, Any] = field(default_factory=dict)
-    train_seconds: float = 0.0
     speaker_seconds: float = 0.0
     """Time of BT-only's separate speaker training and labeling (outside the CMT loop)."""
     speaker_rollout_seconds: float = 0.0
     """Time of DBT's extra no-grad rollouts for the CMS (inside train_seconds)."""
 
 
-class DBTRun:
-    """One run of a variant; `run()` trains (or resumes), checkpoints and writes results."""
+class DBTRun(Phase):
+    """One run of a variant, a phase of the run driver (train/driver.py); `run()` trains (or
+    resumes), checkpoints and writes results ({} when stopped before the last update)."""
+
+    log_fields = {"train.csv": TRAIN_FIELDS, "epochs.csv": EPOCH_FIELDS}
+    legacy_state = "dbt_state.json"
 
     def __init__(self, config: DBTConfig, world: Path, out: Path, device: str = "cpu",
                  resume: bool = False, max_minutes: float | None = None, progress: bool = True,
                  threads: int = 1) -> None:
         torch.set_num_threads(threads)
-        self.config, self.resume, self.max_minutes, self.progress = config, resume, max_minutes, progress
-        self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "epochs.csv": EPOCH_FIELDS}, "dbt_state.json")
-        self.device = torch.device(device)
-        self.precision = resolve_precision(config.precision, self.device)
-        """What `config.precision` computes in here: the CMT's and the CMS's losses and the CMT's
-        rollouts run under its autocast (run.json and results.json record it)."""
-        self.precision.announce()
+        self.name = f"dbt:{config.variant}"
+        super().__init__(config, out, torch.device(device), resume, max_minutes, progress)
+        self.config: DBTConfig = config
         setup = TrainingWorld.load(world, ("train", *VAL_SPLITS))
         self.world_dir, self.world, self.tables = setup.directory, setup.world, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
@@ -153,20 +150,6 @@ class DBTRun:
         self.synthetic: InstructionDataset | None = None
         self.eval_rows = {s: choose(len(self.data[s]), c.eval_episodes, [EVAL_SEED, 1]) for s in VAL_SPLITS}
 
-    # ----- lifecycle -------------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        if self.folder.resumable(self.resume):
-            self._load()
-        else:
-            self.folder.clear()
-            self.folder.write_run({"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
-                                   "world": str(self.world_dir.resolve()), "human_data": self.human_data,
-                                   "precision": self.precision.to_dict()})
-        logs = self.folder.open_logs()
-        self.train_log, self.epoch_log = logs["train.csv"], logs["epochs.csv"]
-        finished = self._loop()
-        return self._finish() if finished else {}
-
     @property
     def human_data(self) -> dict[str, Any]:
         """The human train data this run trains on, for run.json and results.json."""
@@ -176,41 +159,67 @@ class DBTRun:
         return {"fraction": 1.0, "kept_paths": len(train), "kept_instructions": len(self.data["train"]),
                 "train_paths": len(train), "train_instructions": len(self.data["train"]), "unlabeled_paths": 0}
 
-    def _loop(self) -> bool:
-        """Train until done or out of time; True when all updates ran."""
-        c, s = self.config, self.state
-        budget = TimeBudget(self.max_minutes)
-        if c.variant == "bt":
-            self._separate_speaker()
-        bar = tqdm(total=c.updates, initial=s.update, desc=f"dbt:{c.variant}", mininterval=5.0,
-                   disable=not self.progress)
-        while s.update < c.updates:
-            epoch = c.epoch_of(s.update)
-            if epoch >= 1 and s.epoch_prepared < epoch:
-                self._prepare_epoch(epoch)
-            tic = time.perf_counter()
-            row = self._pretrain_step() if epoch == 0 else self._finetune_step()
-            s.update += 1
-            s.train_seconds += time.perf_counter() - tic
-            self.train_log.append({**row, "update": s.update, "train_seconds": f"{s.train_seconds:.1f}"})
-            bar.update(1)
-            bar.set_postfix(epoch=epoch, loss=row["cmt_loss"])
-            epoch_end = s.update >= c.pretrain_updates and (s.update - c.pretrain_updates) % c.epoch_updates == 0
-            if epoch_end:
-                self._end_epoch(epoch)
-            out_of_time = budget.spent()
-            if epoch_end or s.update % c.checkpoint_every == 0 or out_of_time:
-                self._checkpoint()
-            if out_of_time and s.update < c.updates:
-                bar.close()
-                return False
-        bar.close()
-        return True
+    # ----- the driver's hooks ----------------------------------------------------------------
+    @property
+    def total_updates(self) -> int:
+        return self.config.updates
+
+    def modules(self) -> dict[str, tuple[torch.nn.Module, torch.optim.Optimizer]]:
+        """last/cmt, and last/speaker where the variant has a speaker."""
+        out = {"cmt": (self.cmt, self.cmt_opt)}
+        if self.speaker is not None:
+            out["speaker"] = (self.speaker, self.speaker_opt)
+        return out
+
+    def run_record(self) -> dict[str, Any]:
+        return {"dbt_config": self.config.to_dict(), "cmt_config": self.cmt_config.to_dict(),
+                "world": str(self.world_dir.resolve()), "human_data": self.human_data,
+                "precision": self.precision.to_dict()}
+
+    def extra_state(self) -> dict[str, Any]:
+        return dataclasses.asdict(self.state)
+
+    def load_extra_state(self, state: dict[str, Any]) -> None:
+        """The pools of the epoch in progress are rebuilt into its synthetic dataset. A state
+        written before the human-row cursor derives it as update * batch_size (what pre-training
+        drew; the old fine-tuning sampler had no cursor)."""
+        state = {"human_rows_used": self.counters.update * self.config.batch_size, **state}
+        self.state = DBTState(**state)
+        if self.state.epoch_prepared:
+            self._build_synthetic()
+
+    def read_legacy(self, last: Path) -> LegacyState:
+        """last/ before the driver: cmt/, speaker/ and dbt_state.json {"state": DBTState with the
+        update and train_seconds in it, "rng"}."""
+        saved = read_json(last / self.legacy_state)
+        fields = dict(saved["state"])
+        state = {"update": fields.pop("update"), "train_seconds": fields.pop("train_seconds"),
+                 "phase": fields, "rng": saved["rng"]}
+        return LegacyState(state, {name: last / name for name in self.modules()})
+
+    def before_loop(self) -> bool:
+        """BT-only trains its separate speaker first (checkpointed once it has labeled)."""
+        return self.config.variant == "bt" and self._separate_speaker()
+
+    def before_step(self) -> None:
+        epoch = self.config.epoch_of(self.counters.update)
+        if epoch >= 1 and self.state.epoch_prepared < epoch:
+            self._prepare_epoch(epoch)
+
+    def step(self) -> Step:
+        epoch = self.config.epoch_of(self.counters.update)
+        row = self._pretrain_step() if epoch == 0 else self._finetune_step()
+        return Step(row, {"epoch": epoch, "loss": row["cmt_loss"]})
+
+    def after_step(self, stop: bool) -> bool:
+        """Per-epoch evaluation at each epoch's end, which is always checkpointed."""
+        c, update = self.config, self.counters.update
+        epoch_end = update >= c.pretrain_updates and (update - c.pretrain_updates) % c.epoch_updates == 0
+        if epoch_end:
+            self._end_epoch(c.epoch_of(update - 1))
+        return epoch_end
 
     # ----- steps -----------------------------------------------------------------------------
-    def _autocast(self):
-        return autocast(self.precision.used, self.device)
-
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -269,7 +278,7 @@ class DBTRun:
         c, train = self.config, self.data["train"]
         rows = self._human_rows(c.batch_size)
         self.cmt.train()
-        with self._autocast():
+        with self.autocast():
             loss = pretrain_loss(self.cmt, self.env, train, rows, self.device, c.mask_prob,
                                  self._mask_weight, self.generator)
         if c.variant != "dbt":
@@ -298,12 +307,12 @@ class DBTRun:
         rows = self._human_rows(n_gt)
         self.cmt.train()
         recipe = {"teacher_weight": c.finetune_teacher_weight, "teacher_mix": c.finetune_teacher_mix}
-        with self._autocast():
+        with self.autocast():
             loss, trajectories, rec = finetune_rollout_loss(self.cmt, self.env, train, rows, self.device,
                                                             self.generator, **recipe)
             loss = loss * (n_gt / c.batch_size)
             if syn is not None:
-                syn_rows = epoch_batches(len(syn), n_syn, s.update, c.seed + 7919 * s.epoch_prepared)
+                syn_rows = epoch_batches(len(syn), n_syn, self.counters.update, c.seed + 7919 * s.epoch_prepared)
                 loss = loss + finetune_loss(self.cmt, self.env, syn, syn_rows, self.device, self.generator,
                                             **recipe) * (n_syn / c.batch_size)
         goals = [(train.items[r].episode.scan, train.items[r].episode.path[-1]) for r in rows]
@@ -331,7 +340,7 @@ class DBTRun:
         if c.speaker_rollouts == "dagger" or c.finetune_teacher_mix == 0:
             return trajectories, rec
         tic = time.perf_counter()
-        with self._autocast():
+        with self.autocast():
             own, own_rec = rollout(self.cmt, self.env, self.data["train"], rows, self.device, sample=True,
                                    generator=self.generator, record=True)
         self.state.speaker_rollout_seconds += time.perf_counter() - tic
@@ -380,11 +389,12 @@ class DBTRun:
         pairs = [Synthetic(**p) for p in self.state.gt_pool + self.state.aug_pool]
         self.synthetic = synthetic_dataset(pairs, self.tokenizer)
 
-    def _separate_speaker(self) -> None:
-        """BT-only: train the speaker on ground truth alone, then label the augmentation once."""
+    def _separate_speaker(self) -> bool:
+        """BT-only: train the speaker on ground truth alone, then label the augmentation once;
+        False when a resumed run had done both already."""
         c, s, train = self.config, self.state, self.data["train"]
         if s.speaker_steps >= c.speaker_updates_total and s.aug_pool:
-            return
+            return False
         tic = time.perf_counter()
         bar = tqdm(total=c.speaker_updates_total, initial=s.speaker_steps, desc="bt:speaker",
                    mininterval=5.0, disable=not self.progress)
@@ -400,13 +410,13 @@ class DBTRun:
         idx = choose(len(self.aug_episodes), c.aug_paths_per_epoch * c.epochs, [c.seed, 0, 3])
         s.aug_pool = [p.to_json() for p in self._label([self.aug_episodes[i] for i in idx], "aug")]
         s.speaker_seconds += time.perf_counter() - tic
-        self._checkpoint()
+        return True
 
     # ----- evaluation ------------------------------------------------------------------------
     def _cmt_scores(self, rows: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
         out = {}
         for split, split_rows in rows.items():
-            with self._autocast():
+            with self.autocast():
                 traj = policy_trajectories(self.cmt, self.env, self.data[split], self.device,
                                            self.config.batch_size * 2, split_rows)
             out[split] = score(self.world, split, traj)[0]
@@ -427,20 +437,20 @@ class DBTRun:
         if c.variant == "dbt":
             mean_spice = float(np.mean([text[sp]["SPICE_approx_100"] for sp in VAL_SPLITS]))
             s.aug_enabled = augmentation_allowed(mean_spice, c.lam)
-        row = {"epoch": epoch, "update": s.update, **s.epoch_info, "aug_enabled_next": int(s.aug_enabled),
-               "train_seconds": f"{s.train_seconds:.1f}"}
+        row = {"epoch": epoch, "update": self.counters.update, **s.epoch_info,
+               "aug_enabled_next": int(s.aug_enabled), "train_seconds": f"{self.counters.train_seconds:.1f}"}
         for split in VAL_SPLITS:
             row[f"cmt_{split}_SR"] = f"{nav[split]['SR']:.4f}"
             if text:
                 row[f"cms_{split}_SPICE"] = f"{text[split]['SPICE_approx_100']:.2f}"
                 row[f"cms_{split}_BLEU4"] = f"{text[split]['BLEU-4']:.4f}"
-        self.epoch_log.append(row)
+        self.logs["epochs.csv"].append(row)
 
-    def _finish(self) -> dict[str, Any]:
+    def finish(self) -> dict[str, Any]:
         """Export the policy (+ speaker) and score them on the fixed final subsets."""
         c, s = self.config, self.state
         policy = self.folder.out / "cmt"
-        save_policy(policy, self.cmt, {"update": s.update, "ablation": "none", "max_steps": c.max_steps,
+        save_policy(policy, self.cmt, {"update": self.counters.update, "ablation": "none", "max_steps": c.max_steps,
                                        "variant": c.variant},
                     (item.instruction for item in self.data["train"].items),
                     f"the human train instructions of {self.world_dir.resolve()} (fraction {c.human_fraction})")
@@ -450,8 +460,8 @@ class DBTRun:
                 **({"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)} if c.variant == "dbt" else {})})
         rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
         results = {
-            "variant": c.variant, "seed": c.seed, "updates": s.update,
-            "train_seconds": round(s.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
+            "variant": c.variant, "seed": c.seed, "updates": self.counters.update,
+            "train_seconds": round(self.counters.train_seconds, 1), "speaker_seconds": round(s.speaker_seconds, 1),
             "speaker_rollout_seconds": round(s.speaker_rollout_seconds, 1),
             "speaker_updates": s.speaker_steps if self.speaker is not None else 0,
             "human_data": self.human_data, "precision": self.precision.to_dict(),
@@ -459,31 +469,3 @@ class DBTRun:
         }
         self.folder.write_results(results)
         return results
-
-    # ----- checkpoints -----------------------------------------------------------------------
-    def _checkpoint(self) -> None:
-        """Write last/ atomically: both models + optimizers, counters, pools and RNG states."""
-        with self.folder.replacing_last() as tmp:
-            save_checkpoint(tmp / "cmt", self.cmt, self.cmt_opt)
-            if self.speaker is not None:
-                save_checkpoint(tmp / "speaker", self.speaker, self.speaker_opt)
-            state = {"state": dataclasses.asdict(self.state), "rng": rng_state(self.generator)}
-            (tmp / "dbt_state.json").write_text(json.dumps(state))
-
-    def _load(self) -> None:
-        last = self.folder.last
-        self.cmt.load_state_dict(load_model(last / "cmt", self.device).state_dict())
-        load_optimizer_state(last / "cmt", self.cmt_opt, self.device)
-        self.config.apply_adam_settings(self.cmt_opt)
-        if self.speaker is not None:
-            self.speaker.load_state_dict(load_model(last / "speaker", self.device).state_dict())
-            load_optimizer_state(last / "speaker", self.speaker_opt, self.device)
-            self.config.apply_adam_settings(self.speaker_opt)
-        saved = json.loads((last / "dbt_state.json").read_text())
-        fields = saved["state"]
-        fields.setdefault("human_rows_used", fields["update"] * self.config.batch_size)
-        self.state = DBTState(**fields)
-        set_rng_state(saved["rng"], self.generator)
-        self.folder.truncate_logs(self.state.update)
-        if self.state.epoch_prepared:
-            self._build_synthetic()

@@ -12,33 +12,25 @@ The best checkpoint by mean val SPICE-approx (of val_seen and val_unseen subsets
 
 Output folder:
   run.json, train.csv (per update), eval.csv (per evaluation)
-  last/     resumable: the speaker with its optimizer, speaker_state.json (counters, RNG)
+  last/     resumable (train/driver.py): speaker/ with its optimizer, run_state.json (counters, RNG)
   speaker/  the best speaker; its trainer_state names the CMT and that CMT's weights digest
   results.json  the best speaker's text scores on fixed val subsets
 """
 
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
-from crossmap_ros.model.checkpoint import (
-    CheckpointError, load_model, load_optimizer_state, load_trainer_state, load_weights, save_checkpoint,
-    weights_digest,
-)
+from crossmap_ros.model.checkpoint import CheckpointError, load_model, load_trainer_state, load_weights, read_json, weights_digest
 from crossmap_ros.model.cmt import CrossMapTransformer
-from crossmap_ros.model.precision import resolve_precision
 from crossmap_ros.model.speaker import CrossMapSpeaker
-from crossmap_ros.train.checkpointing import rng_state, save_policy, set_rng_state
+from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.data import epoch_batches
-from crossmap_ros.train.run_folder import RunFolder
-from crossmap_ros.train.time_budget import TimeBudget
+from crossmap_ros.train.driver import LegacyState, Phase, Step
 from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
@@ -47,25 +39,27 @@ from crossmap_ros.train.speaker.training import (
 from crossmap_ros.train.training_world import TrainingWorld
 
 VAL_SPLITS = ("val_seen", "val_unseen")
+SPEAKER = "speaker"
+"""The folder of last/ that holds the speaker and its optimizer."""
 TRAIN_FIELDS = ("update", "mode", "loss", "train_seconds")
 EVAL_FIELDS = ("update", "val_seen_SPICE", "val_unseen_SPICE", "val_seen_BLEU4", "val_unseen_BLEU4",
                "val_seen_CIDEr", "val_unseen_CIDEr", "best", "train_seconds")
 
 
-class SpeakerRun:
-    """Train (or resume) one speaker; `run()` returns results.json's content, {} when out of time."""
+class SpeakerRun(Phase):
+    """Train (or resume) one speaker through the run driver (train/driver.py); `run()` returns
+    results.json's content, {} when stopped before the last update."""
+
+    log_fields = {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}
+    legacy_state = "speaker_state.json"
 
     def __init__(self, config: SpeakerRunConfig, world: Path, out: Path, cmt: Path | None,
                  device: str = "cpu", resume: bool = False, max_minutes: float | None = None,
                  progress: bool = True, threads: int = 1) -> None:
         torch.set_num_threads(threads)
-        self.config, self.resume = config, resume
-        self.max_minutes, self.progress = max_minutes, progress
-        self.folder = RunFolder(out, {"train.csv": TRAIN_FIELDS, "eval.csv": EVAL_FIELDS}, "speaker_state.json")
-        self.device = torch.device(device)
-        self.precision = resolve_precision(config.precision, self.device)
-        """What `config.precision` computes the speaker's updates in here (run.json, results.json)."""
-        self.precision.announce()
+        self.name = f"speaker:{config.features}"
+        super().__init__(config, out, torch.device(device), resume, max_minutes, progress)
+        self.config: SpeakerRunConfig = config
         setup = TrainingWorld.load(world, ("train", *VAL_SPLITS), max_tokens=config.max_tokens)
         self.world_dir, self.tables = setup.directory, setup.tables
         self.tokenizer, self.data = setup.tokenizer, setup.data
@@ -80,53 +74,54 @@ class SpeakerRun:
         self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps, config.max_tokens)).to(self.device)
         self.optimizer = config.adam(self.speaker)
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
-        self.update, self.train_seconds, self.best = 0, 0.0, -1.0
+        self.best = -1.0
 
-    def run(self) -> dict[str, Any]:
-        if self.folder.resumable(self.resume):
-            self._load()
-        else:
-            self.folder.clear()
-            self.folder.write_run({"speaker_config": self.config.to_dict(), "world": str(self.world_dir.resolve()),
-                                   "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
-                                   "cmt_sha256": self.cmt_digest, "precision": self.precision.to_dict()})
-        logs = self.folder.open_logs()
-        self.train_log, self.eval_log = logs["train.csv"], logs["eval.csv"]
-        return self._finish() if self._loop() else {}
+    # ----- the driver's hooks ------------------------------------------------------------
+    @property
+    def total_updates(self) -> int:
+        return self.config.updates
 
-    def _loop(self) -> bool:
-        c, train = self.config, self.data["train"]
-        budget = TimeBudget(self.max_minutes)
-        bidirectional = c.mask_schedule == "alternating"
-        bar = tqdm(total=c.updates, initial=self.update, desc=f"speaker:{c.features}", mininterval=5.0,
-                   disable=not self.progress)
-        while self.update < c.updates:
-            tic = time.perf_counter()
-            rows = epoch_batches(len(train), c.batch_size, self.update, c.seed)
-            batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
-                                  train, rows, self.device)
-            mode = mode_for(self.update, bidirectional)
-            loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
-                                  self.precision.used)
-            if not np.isfinite(loss):
-                raise FloatingPointError(f"speaker loss is {loss} at update {self.update + 1}; lower --lr")
-            self.update += 1
-            self.train_seconds += time.perf_counter() - tic
-            self.train_log.append({"update": self.update, "mode": mode, "loss": f"{loss:.4f}",
-                                   "train_seconds": f"{self.train_seconds:.1f}"})
-            bar.update(1)
-            bar.set_postfix(loss=f"{loss:.3f}", best_spice=f"{self.best:.2f}")
-            if self.update % c.eval_every == 0 or self.update == c.updates:
-                self._evaluate()
-            out_of_time = budget.spent()
-            if self.update % c.checkpoint_every == 0 or out_of_time or self.update == c.updates:
-                self._checkpoint()
-            if out_of_time and self.update < c.updates:
-                bar.close()
-                return False
-        bar.close()
-        return True
+    def modules(self) -> dict[str, tuple[torch.nn.Module, torch.optim.Optimizer]]:
+        return {SPEAKER: (self.speaker, self.optimizer)}
 
+    def run_record(self) -> dict[str, Any]:
+        return {"speaker_config": self.config.to_dict(), "world": str(self.world_dir.resolve()),
+                "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()),
+                "cmt_sha256": self.cmt_digest, "precision": self.precision.to_dict()}
+
+    def extra_state(self) -> dict[str, Any]:
+        return {"best": self.best}
+
+    def load_extra_state(self, state: dict[str, Any]) -> None:
+        self.best = state["best"]
+
+    def read_legacy(self, last: Path) -> LegacyState:
+        """last/ before the driver: the speaker at its top, speaker_state.json {update,
+        train_seconds, best, rng}."""
+        saved = read_json(last / self.legacy_state)
+        state = {"update": saved["update"], "train_seconds": saved["train_seconds"],
+                 "phase": {"best": saved["best"]}, "rng": saved["rng"]}
+        return LegacyState(state, {SPEAKER: last})
+
+    def step(self) -> Step:
+        c, train, update = self.config, self.data["train"], self.counters.update
+        rows = epoch_batches(len(train), c.batch_size, update, c.seed)
+        batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
+                              train, rows, self.device)
+        mode = mode_for(update, c.mask_schedule == "alternating")
+        loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
+                              self.precision.used)
+        if not np.isfinite(loss):
+            raise FloatingPointError(f"speaker loss is {loss} at update {update + 1}; lower --lr")
+        return Step({"mode": mode, "loss": f"{loss:.4f}"}, {"loss": f"{loss:.3f}", "best_spice": f"{self.best:.2f}"})
+
+    def after_step(self, stop: bool) -> bool:
+        update = self.counters.update
+        if update % self.config.eval_every == 0 or update == self.config.updates:
+            self._evaluate()
+        return False
+
+    # ----- evaluation --------------------------------------------------------------------
     def _scores(self, paths: int) -> dict[str, dict[str, float]]:
         return {split: evaluate_speaker(self.speaker, self.features, self.tokenizer, self.tables,
                                         self.data[split], self.config.max_steps, self.device, paths)[0]
@@ -140,48 +135,31 @@ class SpeakerRun:
         if improved:
             self.best = mean_spice
             self._save_speaker(self.folder.out / "speaker")
-        row: dict[str, Any] = {"update": self.update, "best": int(improved),
-                               "train_seconds": f"{self.train_seconds:.1f}"}
+        row: dict[str, Any] = {"update": self.counters.update, "best": int(improved),
+                               "train_seconds": f"{self.counters.train_seconds:.1f}"}
         for s in VAL_SPLITS:
             row.update({f"{s}_SPICE": f"{text[s]['SPICE_approx_100']:.2f}",
                         f"{s}_BLEU4": f"{text[s]['BLEU-4']:.4f}", f"{s}_CIDEr": f"{text[s]['CIDEr']:.4f}"})
-        self.eval_log.append(row)
+        self.logs["eval.csv"].append(row)
 
     def _save_speaker(self, directory: Path) -> None:
         save_policy(directory, self.speaker, {
-            "features": self.config.features, "update": self.update,
+            "features": self.config.features, "update": self.counters.update,
             "cmt": None if self.cmt_dir is None else str(self.cmt_dir.resolve()), "cmt_sha256": self.cmt_digest})
 
-    def _finish(self) -> dict[str, Any]:
+    def finish(self) -> dict[str, Any]:
         """Scores of the best speaker on the final (larger) fixed subsets."""
-        evaluated = self.eval_log.rows()
-        if not evaluated or int(evaluated[-1]["update"]) < self.update:  # ended between evaluations
+        evaluated = self.logs["eval.csv"].rows()
+        if not evaluated or int(evaluated[-1]["update"]) < self.counters.update:  # ended between evaluations
             self._evaluate()
         best = self.folder.out / "speaker"
         load_weights(best, self.speaker)
-        results = {"features": self.config.features, "updates": self.update,
+        results = {"features": self.config.features, "updates": self.counters.update,
                    "best_update": load_trainer_state(best)["update"],
-                   "train_seconds": round(self.train_seconds, 1), "precision": self.precision.to_dict(),
+                   "train_seconds": round(self.counters.train_seconds, 1), "precision": self.precision.to_dict(),
                    "speaker": self._scores(self.config.final_paths)}
         self.folder.write_results(results)
         return results
-
-    def _checkpoint(self) -> None:
-        state = {"update": self.update, "train_seconds": self.train_seconds, "best": self.best,
-                 "rng": rng_state(self.generator)}
-        with self.folder.replacing_last() as tmp:
-            save_checkpoint(tmp, self.speaker, self.optimizer)
-            (tmp / "speaker_state.json").write_text(json.dumps(state))
-
-    def _load(self) -> None:
-        last = self.folder.last
-        load_weights(last, self.speaker)
-        load_optimizer_state(last, self.optimizer, self.device)
-        self.config.apply_adam_settings(self.optimizer)
-        state = json.loads((last / "speaker_state.json").read_text())
-        self.update, self.train_seconds, self.best = state["update"], state["train_seconds"], state["best"]
-        set_rng_state(state["rng"], self.generator)
-        self.folder.truncate_logs(self.update)
 
 
 def _load_cmt(cmt: Path | None, feature_dim: int, device: torch.device) -> tuple[Path, CrossMapTransformer]:
