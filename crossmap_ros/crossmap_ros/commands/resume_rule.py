@@ -26,11 +26,6 @@ MAY_CHANGE = ("updates", "epochs", "lr", "precision", "eval_every", "checkpoint_
 precision of this machine, and how often it evaluates and checkpoints. Every other field is the
 recipe."""
 
-HELP = (f"continue the run in --out: its recorded config is kept; of the flags that name config fields "
-        f"only {', '.join('--' + f.replace('_', '-') for f in MAY_CHANGE)} may differ from the record "
-        "(each change is appended to run.json's history), any other differing flag is refused")
-
-
 class ResumeConflict(ValueError):
     """A flag that would change a resumed run's recipe."""
 

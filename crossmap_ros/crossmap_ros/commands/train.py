@@ -24,59 +24,51 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from crossmap_ros.commands.resume_rule import HELP as RESUME_HELP
+from crossmap_ros.commands.config_flags import add_config_flags, field_flags, given_fields, resume_help
 from crossmap_ros.commands.resume_rule import apply_on_resume, record_history
-from crossmap_ros.commands.train_dbt import add_dbt_arguments
-from crossmap_ros.commands.train_speaker import add_speaker_arguments
-from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.registry import MODEL_KINDS as REGISTRY
 from crossmap_ros.outputs import check_output_dir
 from crossmap_ros.train.config import ABLATIONS, MODEL_KINDS, PRESETS, TrainConfig, preset
+from crossmap_ros.train.dbt.config import DBT_PRESETS
 from crossmap_ros.train.run_folder import saved_run
+
+
+PHASES = ("nav", "dbt", "speaker")
+PHASE_ONLY = {"config": ("--config", "nav"), "model": ("--model", "nav"), "ablation": ("--ablation", "nav"),
+              "epochs": ("--epochs", "nav"), "model_set": ("--model-set", "nav"),
+              "dbt_config": ("--dbt-config", "dbt"), "cmt": ("--cmt", "speaker")}
+"""The flags that set no config field, by argparse dest: (flag, the one phase that reads it)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", required=True, type=Path, help="world directory (crossmap world make)")
     parser.add_argument("--out", required=True, type=Path, help="run folder: logs, checkpoints, results")
-    parser.add_argument("--config", default="small", choices=sorted(PRESETS), help="training preset")
-    parser.add_argument("--model", choices=MODEL_KINDS, help="navigation model (default cmt)")
-    parser.add_argument("--ablation", choices=ABLATIONS, help="input ablation (default none)")
+    parser.add_argument("--phase", default="nav", choices=PHASES,
+                        help="nav: pre-train + fine-tune one policy; dbt: CMT + CMS by double "
+                             "back-translation, or one of its ablations (--variant); speaker: a "
+                             "speaker alone, for a trained CMT (--cmt)")
+    parser.add_argument("--config", choices=sorted(PRESETS), help="nav training preset (default small)")
+    parser.add_argument("--dbt-config", choices=sorted(DBT_PRESETS), help="dbt preset (default small)")
+    parser.add_argument("--model", choices=MODEL_KINDS, help="nav: navigation model (default cmt)")
+    parser.add_argument("--ablation", choices=ABLATIONS, help="nav: input ablation (default none)")
+    parser.add_argument("--cmt", type=Path, help="speaker: trained CMT checkpoint whose o_a the CMS reads")
     length = parser.add_mutually_exclusive_group()
-    length.add_argument("--updates", type=int, help="total optimizer updates (overrides the preset)")
-    length.add_argument("--epochs", type=float, help="total epochs over the training instructions")
-    parser.add_argument("--pretrain-updates", type=int, help="updates of teacher forcing + path masking")
-    parser.add_argument("--finetune-teacher-weight", type=float,
-                        help="weight of the teacher-forcing loss mixed into sampled fine-tuning (0: paper)")
-    parser.add_argument("--finetune-teacher-mix", type=_probability,
-                        help="probability that a fine-tuning rollout step follows the teacher (DAgger; 0: paper)")
-    parser.add_argument("--batch-size", type=int, help="episodes per update and process")
-    parser.add_argument("--lr", type=float)
-    parser.add_argument("--betas", type=float, nargs=2, metavar=("B1", "B2"),
-                        help="Adam betas (default 0.9 0.999; the paper preset keeps Table 1's printed 0.99 0.9)")
-    parser.add_argument("--eval-every", type=int, help="updates between periodic evaluations (> 0)")
-    parser.add_argument("--max-tokens", type=int,
-                        help="instruction length in subword tokens incl. CLS and SEP (paper: 42; 16%% of R2R "
-                             "instructions are longer; up to 512 with MiniLM's positions); navigation and speaker phases")
+    length.add_argument("--epochs", type=float, help="nav: total epochs over the training instructions "
+                        "(sets --updates)")
     parser.add_argument("--model-set", action="append", default=[], metavar="FIELD=VALUE", type=_model_setting,
-                        help="set a field of the model config (e.g. dropout=0.3, env_dropout=0.2; VALUE is read "
-                             "as JSON, else as text); repeatable; navigation phase")
-    parser.add_argument("--eval-episodes", type=int, help="instructions per split in periodic evaluation (0: all)")
-    parser.add_argument("--checkpoint-every", type=int)
-    parser.add_argument("--seed", type=int)
-    parser.add_argument("--language-augment", type=_probability,
-                        help="probability of a spoken-style rewrite of each training instruction (train/augment.py)")
-    parser.add_argument("--max-minutes", type=float, help="stop cleanly after this much training time")
-    parser.add_argument("--resume", action="store_true", help=RESUME_HELP)
+                        help="nav: set a field of the model config (e.g. dropout=0.3, env_dropout=0.2; VALUE "
+                             "is read as JSON, else as text); repeatable")
+    parser.add_argument("--max-minutes", type=float, help="stop cleanly (with a checkpoint) after this much "
+                        "training time; SIGTERM and SIGINT stop alike")
+    parser.add_argument("--resume", action="store_true", help=resume_help())
     parser.add_argument("--device", default="cpu", help="torch device: cpu, cuda, cuda:1, mps ...")
-    parser.add_argument("--precision", choices=PRECISIONS,
-                        help="auto (the default: bf16 autocast where the CPU has bf16 units or the GPU "
-                             "supports it, else fp32), fp32, bf16 or fp16 (CUDA only); weights stay fp32; "
-                             "every phase records what it used and why in run.json")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per process (1 is fastest here)")
-    parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun)")
+    parser.add_argument("--nproc", type=int, default=1, help="data-parallel processes (torchrun; nav only)")
     parser.add_argument("--no-progress", action="store_true", help="no tqdm bar")
-    add_dbt_arguments(parser)
-    add_speaker_arguments(parser)
+    config = parser.add_argument_group(
+        "config fields", "each sets the field of the phase's config named in brackets (TrainConfig for nav, "
+        "DBTConfig for dbt, SpeakerRunConfig for speaker); a flag of another phase is refused")
+    add_config_flags(config, {"updates": length})
 
 
 def _model_setting(text: str) -> tuple[str, Any]:
@@ -89,22 +81,11 @@ def _model_setting(text: str) -> tuple[str, Any]:
         return name, value
 
 
-def _probability(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a probability in [0, 1], got {text}")
-    return value
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("train", help="train a navigation policy (CMT or Seq2Seq)",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(parser)
     parser.set_defaults(func=run)
-
-
-_OVERRIDES = ("updates", "pretrain_updates", "finetune_teacher_weight", "finetune_teacher_mix", "batch_size", "lr", "eval_every", "eval_episodes",
-              "checkpoint_every", "seed", "precision", "language_augment")
 
 
 def _count_instructions(world: Path) -> int:
@@ -116,8 +97,8 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str, dic
     """The run's config, model, ablation and the changes a resume made: from run.json when
     resuming (under commands/resume_rule.py's rule), else preset + flags."""
     run = saved_run(args.out, args.resume)
-    given = {name: getattr(args, name) for name in _OVERRIDES}
-    given["betas"] = None if args.betas is None else tuple(args.betas)
+    given = given_fields(args, "nav")
+    max_tokens = given.pop("max_tokens", None)
     changes: dict[str, list[Any]] = {}
     if run is not None:
         config, model, ablation = TrainConfig.from_dict(run["train_config"]), run["model"], run["ablation"]
@@ -126,19 +107,19 @@ def resolve_config(args: argparse.Namespace) -> tuple[TrainConfig, str, str, dic
                 raise ValueError(f"{flag} {chosen}: the run in {args.out} was started with {recorded}")
         if args.epochs is not None:
             given["updates"] = _epochs_to_updates(args, config.batch_size)
-        config, changes = apply_on_resume(config, given, args.out, {"updates": "--updates/--epochs"})
+        config, changes = apply_on_resume(config, given, args.out,
+                                          {**field_flags("nav"), "updates": "--updates/--epochs"})
     else:
-        config, model, ablation = preset(args.config), args.model or "cmt", args.ablation or "none"
+        config, model, ablation = preset(args.config or "small"), args.model or "cmt", args.ablation or "none"
         for name, value in given.items():
-            if value is not None:
-                setattr(config, name, value)
+            setattr(config, name, value)
         if args.epochs is not None:
             config.updates = _epochs_to_updates(args, config.batch_size)
-    if args.max_tokens is not None:
-        if run is not None and config.max_tokens != args.max_tokens:
-            raise ValueError(f"--max-tokens {args.max_tokens}: the run in {args.out} was started with "
+    if max_tokens is not None:
+        if run is not None and config.max_tokens != max_tokens:
+            raise ValueError(f"--max-tokens {max_tokens}: the run in {args.out} was started with "
                              f"{config.max_tokens}")
-        config.model_overrides["max_tokens"] = args.max_tokens
+        config.model_overrides["max_tokens"] = max_tokens
     for name, value in args.model_set:
         known = {f.name for f in dataclasses.fields(REGISTRY[model].config_class)}
         if name not in known:
@@ -160,6 +141,7 @@ def _epochs_to_updates(args: argparse.Namespace, batch_size: int) -> int:
 
 def run(args: argparse.Namespace) -> int:
     check_output_dir(args.out)  # before any work, in every phase
+    refuse_foreign_flags(args)
     if (args.nproc > 1 or int(os.environ.get("WORLD_SIZE", "1")) > 1) and args.phase != "nav":
         # Their loops have no ranks: under torchrun each process would run the whole phase into
         # the same folder (two interleaved runs, results printed twice).
@@ -187,6 +169,14 @@ def run(args: argparse.Namespace) -> int:
     if int(os.environ.get("RANK", "0")) == 0:
         print(json.dumps(summary["splits"], indent=1))
     return 0
+
+
+def refuse_foreign_flags(args: argparse.Namespace) -> None:
+    """A flag the chosen phase does not read is refused by name, not silently ignored."""
+    for dest, (flag, phase) in PHASE_ONLY.items():
+        if getattr(args, dest) not in (None, []) and args.phase != phase:
+            raise ValueError(f"{flag}: a --phase {phase} flag; --phase {args.phase} does not read it")
+    given_fields(args, args.phase)
 
 
 def _relaunch(nproc: int) -> int:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from crossmap_ros.model import registry
 from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from crossmap_ros.model.interface import NavigationModel
 
 MODEL_KINDS = registry.NAVIGATION_KINDS
+MODEL_SIZES = ("tiny", "small", "paper")
 
 
 @dataclass
@@ -27,11 +28,14 @@ class TrainConfig(RunConfig):
 
     BEFORE_FIELD = {"precision": "fp32"}
     """A run.json written before the field existed ran in fp32."""
+    FLAG_PROPERTIES: ClassVar[tuple[str, ...]] = ("max_tokens",)
+    """Properties a `crossmap train` config flag sets (commands/train.py writes them into
+    model_overrides): the flag of the same name in another phase's config."""
 
-    model_size: str = "small"
+    model_size: str = field(default="small", metadata={"choices": MODEL_SIZES})
     """`tiny` (tests), `small` (CPU) or `paper` (Table 1): the model config preset."""
-    model_overrides: dict[str, Any] = field(default_factory=dict)
-    """Fields of CMTConfig / Seq2SeqConfig that replace the preset's values."""
+    model_overrides: dict[str, Any] = field(default_factory=dict, metadata={"flag": None})
+    """Fields of CMTConfig / Seq2SeqConfig that replace the preset's values (`--model-set`, `--max-tokens`)."""
     batch_size: int = 32
     """Episodes per update and per process (DDP: the global batch is this x world size)."""
     updates: int = 3000
@@ -41,28 +45,34 @@ class TrainConfig(RunConfig):
     finetune_teacher_weight: float = 0.0
     """Weight of the teacher-forcing loss (no path masking) added during fine-tuning (0: sampling
     only, as the paper)."""
-    finetune_teacher_mix: float = 0.0
+    finetune_teacher_mix: float = field(default=0.0, metadata={"parse": "probability"})
     """Probability that a fine-tuning rollout step executes the teacher's action instead of the
     sampled one (DAgger's mixture; 0: sampling only, as the paper)."""
-    mask_prob: float = 0.15
+    mask_prob: float = field(default=0.15, metadata={"parse": "probability"})
     """Probability of masking each ground-truth action in path masking."""
     mask_weight: float = 1.0
+    """Weight of the path-masking loss beside teacher forcing in pre-training."""
     max_steps: int = MAX_STEPS
     """Navigation steps per episode (actions incl. STOP); must not exceed the model's max_actions."""
     eval_every: int = 250
+    """Updates between periodic evaluations (> 0)."""
     eval_batch_size: int = 128
+    """Episodes per batch of greedy evaluation rollouts."""
     eval_episodes: int = 0
     """Instructions per split in periodic evaluation (0: all); the final evaluation uses all."""
     checkpoint_every: int = 100
+    """Updates between resumable states in last/."""
     log_every: int = 10
-    select_metric: str = "SR"
+    """Updates between train.csv rows."""
+    select_metric: str = field(default="SR", metadata={"choices": ("SR", "SPL")})
     """val_unseen metric that picks the best checkpoint (SR or SPL)."""
     seed: int = 0
-    precision: str = "auto"
+    """Seed of the initial weights, the batches and the sampling."""
+    precision: str = field(default="auto", metadata={"choices": PRECISIONS})
     """`auto` (bf16 autocast where the CPU has bf16 units or the GPU supports it, else fp32;
     model/precision.py), `fp32`, `bf16` or `fp16` (CUDA only); master weights, optimizer and loss
     stay fp32. run.json records what it resolved to on the machine that ran."""
-    language_augment: float = 0.0
+    language_augment: float = field(default=0.0, metadata={"parse": "probability"})
     """Probability that a training instruction is replaced by a spoken-style rewrite (train/augment.py,
     whose vocabulary the robustness evaluation never uses); 0: off."""
 

@@ -25,12 +25,14 @@ class RunConfig:
     """Adam settings (every phase trains with Adam) and the run.json round-trip."""
 
     lr: float = 5e-4
+    """Adam's learning rate."""
     betas: tuple[float, float] = (0.9, 0.999)
     """Adam's usual betas. Table 1 prints (0.99, 0.9), which breaks Adam's condition
     beta1 < sqrt(beta2); measured on the embedded world (CMT small, 570 pre-training updates,
     docs/RESULTS.md) it halves val_unseen SR (0.205 against 0.39), so only the nav `paper` preset
     keeps it as printed."""
     weight_decay: float = 0.0
+    """Adam's (L2) weight decay."""
     grad_clip: float = 5.0
     """Maximum gradient norm per update (0: no clipping)."""
 

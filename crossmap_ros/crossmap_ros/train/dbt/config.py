@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from crossmap_ros.eval.success import SUCCESS_DISTANCE
 from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.train.run_config import RunConfig
+from crossmap_ros.train.speaker.config import SPEAKER_SIZES
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
@@ -27,23 +28,29 @@ class DBTConfig(RunConfig):
     """A run started before issue 12's fixes resumes frozen, on DAgger rollouts, goal-only; one
     started before the loop had a precision resumes in fp32, as it ran."""
 
-    variant: str = "dbt"
-    model_size: str = "small"
-    speaker_size: str = "small"
+    variant: str = field(default="dbt", metadata={"choices": VARIANTS})
+    """dbt (full CMT), type1 (no DBT, no path masking), type2 (no DBT), bt (BT-only: separate speaker, one augmentation)."""
+    model_size: str = field(default="small", metadata={"choices": ("tiny", "small", "paper")})
+    speaker_size: str = field(default="small", metadata={"choices": SPEAKER_SIZES})
+    """Speaker size (default small)."""
     batch_size: int = 32
     speaker_batch_size: int = 32
-    finetune_teacher_mix: float = 0.5
+    """Paths per update of BT-only's separate speaker."""
+    finetune_teacher_mix: float = field(default=0.5, metadata={"parse": "probability"})
     """DAgger mixture in fine-tuning rollouts, as `TrainConfig.finetune_teacher_mix`: plain sampled
     fine-tuning unlearns STOP on the embedded world (SR 0.39 to 0.23 in 31 updates, docs/RESULTS.md)."""
     finetune_teacher_weight: float = 1.0
     """Weight of the teacher-forcing loss on the same instructions (no path masking: that is a
     pre-training objective only)."""
-    mutual: bool = True
+    mutual: bool = field(default=True, metadata={
+        "flag": "--frozen-o-a", "const": False,
+        "help": "read o_a without gradient, so the speaker's loss never reaches the CMT (default: mutual "
+                "training through o_a)"})
     """dbt: the speaker's loss back-propagates into the CMT through o_a (the paper's mutual
     training on the common latent); one backward of CMT loss + speaker loss, each model clipped
     by its own norm. False (`--frozen-o-a`): o_a is read in eval mode without gradient, so the
     speaker never moves the CMT (the behaviour before issue 12)."""
-    speaker_rollouts: str = "own"
+    speaker_rollouts: str = field(default="own", metadata={"choices": SPEAKER_ROLLOUTS})
     """dbt fine-tuning, what the CMS learns from. own: an extra sampled rollout of the batch's
     human rows by the CMT alone (teacher_mix 0, no gradient); dagger: the fine-tuning DAgger
     rollouts themselves, teacher-executed steps included (the behaviour before issue 12, with
@@ -57,16 +64,18 @@ class DBTConfig(RunConfig):
     recipe; at the ablation budget only 2-3 of 24 rows an update pass the route filter and the
     CMS's val SPICE-approx falls during fine-tuning (docs/RESULTS_DBT.md)."""
     pretrain_updates: int = 300
-    epochs: int = 4
+    epochs: int = field(default=4, metadata={"flag": "--dbt-epochs"})
+    """DBT epochs after pre-training."""
     epoch_updates: int = 150
-    mask_prob: float = 0.15
+    """CMT updates per DBT epoch."""
+    mask_prob: float = field(default=0.15, metadata={"parse": "probability"})
     lam: float = 20.0
     """SPICE_approx threshold on 0..100 (the paper's lambda = 20)."""
     gt_paths_per_epoch: int = 128
     """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
     aug_paths_per_epoch: int = 256
     """DBT (3): augmentation paths labeled per epoch; BT-only labels epochs x this, once."""
-    human_fraction: float = 1.0
+    human_fraction: float = field(default=1.0, metadata={"parse": "fraction"})
     """Low-resource regime: the share of the human train instructions kept, as whole paths of one
     fixed permutation (`data.human_subset`, the same for every variant and seed); the other train
     paths join R2R_aug as unlabeled paths for the speaker. 1.0: all, as before the field existed."""
@@ -78,11 +87,15 @@ class DBTConfig(RunConfig):
     eval_paths: int = 100
     """Paths per val split for per-epoch speaker evaluation (greedy decoding)."""
     final_episodes: int = 600
+    """Instructions per val split in the final CMT evaluation."""
     final_paths: int = 200
+    """Paths per val split in the final speaker evaluation."""
     success_radius: float = SUCCESS_DISTANCE
+    """Metres from the goal that count as reaching it (the CMS learns only from rollouts within it)."""
     checkpoint_every: int = 50
     seed: int = 0
-    precision: str = "auto"
+    """Seed of the initial weights, the batches and the sampling."""
+    precision: str = field(default="auto", metadata={"choices": PRECISIONS})
     """Autocast of both models' losses and the CMT's rollouts: `auto` (bf16 only where the hardware
     has it, model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights, optimizers and losses fp32."""
 

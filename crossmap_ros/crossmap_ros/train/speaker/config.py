@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from crossmap_ros.model.config import MAX_TOKENS, PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
@@ -20,24 +20,33 @@ causal: every update causal (Speaker-Follower), so a speaker gets twice the caus
 class SpeakerRunConfig(RunConfig):
     """One speaker run (the CMT it reads is an argument of `SpeakerRun`, not part of the config)."""
 
-    features: str = "cmt_o_a"
-    mask_schedule: str | None = None
+    features: str = field(default="cmt_o_a", metadata={"flag": "--speaker-features", "choices": FEATURES})
+    """cmt_o_a (the default): the CMS reading the --cmt navigator's o_a; raw_actions: Speaker-Follower style."""
+    mask_schedule: str | None = field(default=None, metadata={
+        "flag": "--speaker-masks", "choices": MASK_SCHEDULES,
+        "help": "alternating: causal and bidirectional masks on alternate updates; causal: every update "
+                "causal (default: alternating for cmt_o_a, causal for raw_actions)"})
     """One of MASK_SCHEDULES; None (the default) is the features' own: alternating for cmt_o_a,
     causal for raw_actions (resolved on construction, so run.json records the schedule used)."""
-    size: str = "small"
+    size: str = field(default="small", metadata={"flag": "--speaker-size", "choices": SPEAKER_SIZES})
     batch_size: int = 32
     updates: int = 2000
     eval_every: int = 250
     eval_paths: int = 100
     """Paths per val split in periodic evaluation (greedy decoding; fixed subset)."""
     final_paths: int = 200
+    """Paths per val split in the final evaluation of the best speaker."""
     max_steps: int = MAX_STEPS
-    max_tokens: int = MAX_TOKENS
+    max_tokens: int = field(default=MAX_TOKENS, metadata={
+        "help": "instruction width in subword tokens incl. CLS and SEP (paper: 42; 16% of R2R instructions "
+                "are longer; up to 512 with MiniLM's positions): what the navigator reads (nav), what the "
+                "speaker learns to write and can decode (speaker)"})
     """The speaker's window in subword tokens incl. CLS and SEP: what it learns to write and the
     longest description it can decode (a training instruction longer than it is cut)."""
     checkpoint_every: int = 100
     seed: int = 0
-    precision: str = "auto"
+    """Seed of the initial weights, the batches and the sampling."""
+    precision: str = field(default="auto", metadata={"choices": PRECISIONS})
     """Autocast precision of the speaker updates: `auto` (bf16 only where the hardware has it,
     model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights and loss fp32."""
 
