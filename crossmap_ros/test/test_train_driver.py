@@ -1,0 +1,145 @@
+"""The run driver (train/driver.py) for every phase: SIGTERM stops a run with a checkpoint, and a
+resumed run ends with the weights of an uninterrupted one, whether its last/ is in the driver's
+format or in the format each phase wrote before the driver (converted here as that code wrote it:
+nav last/ = the policy + trainer_state.json {"counters", "rng"}; DBT last/cmt, last/speaker +
+dbt_state.json {"state" with update and train_seconds, "rng"}; speaker last/ = the speaker +
+speaker_state.json {"update", "train_seconds", "best", "rng"})."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import shutil
+import signal
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+from train_worlds import FEATURE_DIM, make_grid_world
+
+from crossmap_ros.model.checkpoint import save_checkpoint
+from crossmap_ros.train.config import TrainConfig, build_model, model_config, preset
+from crossmap_ros.train.dbt.config import dbt_preset
+from crossmap_ros.train.dbt.run import DBTRun
+from crossmap_ros.train.distributed import DistInfo
+from crossmap_ros.train.driver import STATE_FILE, Phase
+from crossmap_ros.train.speaker.config import SpeakerRunConfig
+from crossmap_ros.train.speaker.run import SpeakerRun
+from crossmap_ros.train.trainer import RunOptions, Trainer
+from crossmap_ros.world.r2r import load_r2r, save_r2r
+
+torch.set_num_threads(1)
+STOP_AT = 5
+"""The update after which SIGTERM arrives: inside fine-tuning for nav, inside DBT epoch 1, and
+between checkpoints for all three."""
+
+
+@pytest.fixture(scope="module")
+def world_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = make_grid_world(tmp_path_factory.mktemp("grid"))
+    train = load_r2r(root / "r2r" / "R2R_train.json")
+    for ep in train:
+        ep.path_id, ep.instructions = f"a{ep.path_id}", []
+    save_r2r(root / "r2r" / "R2R_aug.json", train)
+    return root
+
+
+@pytest.fixture(scope="module")
+def cmt_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    torch.manual_seed(0)
+    config = model_config("cmt", TrainConfig(model_size="tiny", max_steps=8), FEATURE_DIM)
+    return save_checkpoint(tmp_path_factory.mktemp("cmt") / "a", build_model("cmt", config))
+
+
+def _nav(world: Path, cmt: Path, out: Path, resume: bool) -> Trainer:
+    config = dataclasses.replace(preset("tiny"), updates=10, pretrain_updates=4, checkpoint_every=4)
+    options = RunOptions(world=world, out=out, resume=resume, progress=False)
+    return Trainer(config, options, torch.device("cpu"), DistInfo())
+
+
+def _dbt(world: Path, cmt: Path, out: Path, resume: bool) -> DBTRun:
+    return DBTRun(dbt_preset("tiny"), world, out, resume=resume, progress=False)
+
+
+def _speaker(world: Path, cmt: Path, out: Path, resume: bool) -> SpeakerRun:
+    config = SpeakerRunConfig(size="tiny", batch_size=6, updates=8, eval_every=3, eval_paths=4, final_paths=4,
+                              max_steps=8, checkpoint_every=3)
+    return SpeakerRun(config, world, out, cmt, resume=resume, progress=False)
+
+
+PHASES: dict[str, Callable[[Path, Path, Path, bool], Phase]] = {"nav": _nav, "dbt": _dbt, "speaker": _speaker}
+FINAL = {"nav": "last/policy", "dbt": "cmt", "speaker": "last/speaker"}
+"""The weights compared: nav's and the speaker's last state, DBT's exported policy."""
+
+
+def _stop_after(run: Phase, update: int) -> None:
+    """Send this process SIGTERM during update `update` (the driver stops after it)."""
+    step = run.step
+
+    def step_then_signal():
+        result = step()
+        if run.counters.update + 1 == update:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return result
+
+    run.step = step_then_signal  # type: ignore[method-assign]
+
+
+def _to_legacy(phase: str, last: Path) -> None:
+    """Rewrite a driver-format last/ as the phase's pre-driver code wrote it."""
+    state = json.loads((last / STATE_FILE).read_text())
+    (last / STATE_FILE).unlink()
+    counters = {"update": state["update"], "train_seconds": state["train_seconds"]}
+    if phase == "dbt":
+        legacy = {"state": {**state["phase"], **counters}, "rng": state["rng"]}
+        (last / "dbt_state.json").write_text(json.dumps(legacy))
+        return
+    module = last / ("policy" if phase == "nav" else "speaker")
+    for path in module.iterdir():
+        path.rename(last / path.name)
+    module.rmdir()
+    if phase == "nav":
+        legacy = {"counters": {**counters, **state["phase"]}, "rng": state["rng"]}
+        (last / "trainer_state.json").write_text(json.dumps(legacy))
+    else:
+        (last / "speaker_state.json").write_text(json.dumps({**counters, **state["phase"], "rng": state["rng"]}))
+
+
+@pytest.mark.parametrize("phase", sorted(PHASES))
+def test_sigterm_stops_with_a_checkpoint_and_either_format_resumes_exactly(
+        phase: str, world_dir: Path, cmt_dir: Path, tmp_path: Path) -> None:
+    make = PHASES[phase]
+    whole_run = make(world_dir, cmt_dir, tmp_path / "whole", False)
+    whole_run.run()
+
+    stopped = make(world_dir, cmt_dir, tmp_path / "split", False)
+    _stop_after(stopped, STOP_AT)
+    handler = signal.getsignal(signal.SIGTERM)
+    stopped.run()
+    assert stopped.counters.update == STOP_AT
+    assert signal.getsignal(signal.SIGTERM) == handler  # the driver's own handler is gone again
+    state = json.loads((tmp_path / "split" / "last" / STATE_FILE).read_text())
+    assert state["update"] == STOP_AT  # the stop wrote a checkpoint, between the cadence's
+    shutil.copytree(tmp_path / "split", tmp_path / "legacy")
+    _to_legacy(phase, tmp_path / "legacy" / "last")
+
+    whole = load_file(str(tmp_path / "whole" / FINAL[phase] / "model.safetensors"))
+    for name in ("split", "legacy"):
+        resumed = make(world_dir, cmt_dir, tmp_path / name, True)
+        resumed.run()
+        assert resumed.counters.update == whole_run.total_updates
+        weights = load_file(str(tmp_path / name / FINAL[phase] / "model.safetensors"))
+        assert weights.keys() == whole.keys()
+        for key in whole:
+            assert torch.equal(whole[key], weights[key]), f"{phase} {name}: {key}"
+        assert (tmp_path / name / "last" / STATE_FILE).is_file()  # the legacy folder now in the one format
+        assert _updates(tmp_path / name / "train.csv") == _updates(tmp_path / "whole" / "train.csv")
+
+
+def _updates(path: Path) -> list[str]:
+    with path.open() as f:
+        return [row["update"] for row in csv.DictReader(f)]
