@@ -14,8 +14,7 @@ from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
 from crossmap_ros.train.env import WorldTables
 from crossmap_ros.train.speaker.training import (
-    CMTPathFeatures, generate_instructions, mode_for, path_record, speaker_batch, speaker_config,
-    speaker_update,
+    CMTPathFeatures, generate_instructions, mode_for, path_record, speaker_batch, speaker_config, speaker_loss,
 )
 from crossmap_ros.world.world import World
 
@@ -67,7 +66,11 @@ def test_speaker_loss_decreases_with_alternating_masks(setup) -> None:
     losses = {"causal": [], "bidirectional": []}
     for i in range(20):
         mode = mode_for(i, True)
-        losses[mode].append(speaker_update(speaker, opt, batch, mode, gen))
+        loss = speaker_loss(speaker, batch, mode, gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses[mode].append(float(loss.item()))
     for curve in losses.values():
         assert np.mean(curve[-3:]) < 0.6 * np.mean(curve[:3])
     texts = generate_instructions(speaker, tok, batch.features, batch.path_mask, beam_size=2)

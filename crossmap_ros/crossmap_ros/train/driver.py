@@ -1,5 +1,5 @@
 """The one training loop of every phase (nav, DBT, speaker): updates, time budget, signals,
-progress, checkpoints and exact resume, written once.
+progress, precision (autocast and fp16 loss scaling), checkpoints and exact resume, written once.
 
 A phase (`Phase`) supplies its models and optimizers, its step, its evaluation hooks, its own
 state and its results; `drive(phase)` runs it. Resumable state, one format for every phase:
@@ -17,6 +17,7 @@ import shutil
 import signal
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from torch import nn
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import load_optimizer_state, load_weights, read_json, save_checkpoint
-from crossmap_ros.model.precision import PrecisionChoice, autocast, resolve_precision
+from crossmap_ros.model.precision import PrecisionChoice, autocast, grad_scaler, resolve_precision
 from crossmap_ros.train import distributed as dist_utils
 from crossmap_ros.train.checkpointing import rng_state, set_rng_state
 from crossmap_ros.train.curves import CsvLog
@@ -86,9 +87,24 @@ class Phase(ABC):
         """What the config's precision computes in on this machine (run.json and results.json say it)."""
         if self.info.is_main:
             self.precision.announce()
+        self.scaler = grad_scaler(self.precision.used, device)
+        """fp16 loss scaling (its gradients underflow otherwise); a no-op in fp32 and bf16."""
 
     def autocast(self) -> Any:
         return autocast(self.precision.used, self.device)
+
+    def update_models(self, loss: torch.Tensor, models: Sequence[tuple[nn.Module, torch.optim.Optimizer]]) -> None:
+        """One optimizer update of each (model, optimizer) from one backward of `loss`: loss
+        scaling, DDP gradient averaging, and each model clipped by its own norm (RunConfig)."""
+        for _, optimizer in models:
+            optimizer.zero_grad(set_to_none=True)
+        self.scaler.scale(loss).backward()
+        for model, optimizer in models:
+            dist_utils.average_gradients(model, self.info)
+            self.scaler.unscale_(optimizer)
+            self.config.clip_gradients(model)
+            self.scaler.step(optimizer)
+        self.scaler.update()
 
     def run(self) -> dict[str, Any]:
         """Train (or resume) to the end; the results, {} when stopped early without them."""

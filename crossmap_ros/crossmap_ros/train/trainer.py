@@ -22,7 +22,6 @@ import torch
 
 from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.model.checkpoint import read_json
-from crossmap_ros.model.precision import grad_scaler
 from crossmap_ros.train import distributed as dist_utils
 from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
@@ -104,7 +103,6 @@ class Trainer(Phase):
         torch.manual_seed(config.seed * 1000 + 1 + info.rank)  # per-rank dropout streams
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7 + info.rank)
         self.optimizer = config.adam(self.model)
-        self.scaler = grad_scaler(self.precision.used, device)
         self.best = -1.0
         self.eval_rows = {split: self._eval_rows(len(self.data[split])) for split in VAL_SPLITS
                           if split in self.data}
@@ -168,13 +166,7 @@ class Trainer(Phase):
             else:
                 loss = finetune_loss(self.model, self.env, data, rows, self.device, self.generator,
                                      c.finetune_teacher_weight, c.finetune_teacher_mix)
-        self.optimizer.zero_grad(set_to_none=True)
-        self.scaler.scale(loss).backward()
-        dist_utils.average_gradients(self.model, info)
-        self.scaler.unscale_(self.optimizer)
-        c.clip_gradients(self.model)
-        self.scaler.step(self.optimizer)
-        self.scaler.update()
+        self.update_models(loss, [(self.model, self.optimizer)])
         mean = dist_utils.all_mean(float(loss.item()), info, self.device)
         return Step({"phase": phase, "loss": f"{mean:.5f}"}, {"phase": phase, "loss": f"{mean:.3f}"})
 

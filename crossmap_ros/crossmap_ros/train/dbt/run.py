@@ -62,7 +62,6 @@ from crossmap_ros.train.rollout import rollout
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, describe_items, evaluate_speaker,
     mode_for, one_item_per_path, path_record, speaker_batch, speaker_config, speaker_loss,
-    speaker_update,
 )
 from crossmap_ros.train.training_world import TrainingWorld
 
@@ -221,23 +220,14 @@ class DBTRun(Phase):
 
     # ----- steps -----------------------------------------------------------------------------
     def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        self.config.clip_gradients(model)
-        optimizer.step()
+        self.update_models(loss, [(model, optimizer)])
         return float(loss.item())
 
     def _joint_step(self, cmt_loss: torch.Tensor, speaker_loss: torch.Tensor) -> None:
         """Mutual training: one backward of both losses (the speaker's reaches the CMT through
         o_a), each model's gradients clipped by its own norm, both optimizers step."""
         assert self.speaker is not None
-        pairs = ((self.cmt, self.cmt_opt), (self.speaker, self.speaker_opt))
-        for _, optimizer in pairs:
-            optimizer.zero_grad(set_to_none=True)
-        (cmt_loss + speaker_loss).backward()
-        for model, optimizer in pairs:
-            self.config.clip_gradients(model)
-            optimizer.step()
+        self.update_models(cmt_loss + speaker_loss, [(self.cmt, self.cmt_opt), (self.speaker, self.speaker_opt)])
 
     def _with_speaker(self, cmt_loss: torch.Tensor, rows: np.ndarray,
                       parts: list[tuple[StepRecord, np.ndarray | None]]) -> dict[str, str]:
@@ -402,8 +392,8 @@ class DBTRun(Phase):
             rows = epoch_batches(len(train), c.speaker_batch_size, s.speaker_steps, c.seed + 17)
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                                   train, rows, self.device)
-            speaker_update(self.speaker, self.speaker_opt, batch, "causal", self.generator, c.grad_clip,
-                           self.precision.used)
+            self._step(self.speaker_opt, self.speaker,
+                       speaker_loss(self.speaker, batch, "causal", self.generator, self.precision.used))
             s.speaker_steps += 1  # Speaker-Follower's speaker: causal masking only
             bar.update(1)
         bar.close()

@@ -34,7 +34,7 @@ from crossmap_ros.train.driver import LegacyState, Phase, Step
 from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.train.speaker.training import (
     CMTPathFeatures, PathFeatures, RawPathFeatures, evaluate_speaker, mode_for, path_record,
-    speaker_batch, speaker_config, speaker_update,
+    speaker_batch, speaker_config, speaker_loss,
 )
 from crossmap_ros.train.training_world import TrainingWorld
 
@@ -109,8 +109,9 @@ class SpeakerRun(Phase):
         batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                               train, rows, self.device)
         mode = mode_for(update, c.mask_schedule == "alternating")
-        loss = speaker_update(self.speaker, self.optimizer, batch, mode, self.generator, c.grad_clip,
-                              self.precision.used)
+        loss_tensor = speaker_loss(self.speaker, batch, mode, self.generator, self.precision.used)
+        self.update_models(loss_tensor, [(self.speaker, self.optimizer)])
+        loss = float(loss_tensor.item())
         if not np.isfinite(loss):
             raise FloatingPointError(f"speaker loss is {loss} at update {update + 1}; lower --lr")
         return Step({"mode": mode, "loss": f"{loss:.4f}"}, {"loss": f"{loss:.3f}", "best_spice": f"{self.best:.2f}"})

@@ -19,7 +19,6 @@ from typing import Protocol
 
 import numpy as np
 import torch
-from torch import nn
 
 from crossmap_ros.eval.text_metrics import text_scores
 from crossmap_ros.model.cmt import CrossMapTransformer
@@ -110,19 +109,6 @@ def speaker_loss(speaker: CrossMapSpeaker, batch: SpeakerBatch, mode: str, gener
     with autocast(precision, batch.features.device):
         return speaker.loss(batch.features, batch.path_mask, batch.input_ids, batch.attention_mask,
                             mode, generator=generator).float()
-
-
-def speaker_update(speaker: CrossMapSpeaker, optimizer: torch.optim.Optimizer, batch: SpeakerBatch,
-                   mode: str, generator: torch.Generator, grad_clip: float = 5.0,
-                   precision: str = "fp32") -> float:
-    """One optimizer step of `speaker_loss` (weights fp32); returns the loss."""
-    loss = speaker_loss(speaker, batch, mode, generator, precision)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    if grad_clip > 0:
-        nn.utils.clip_grad_norm_(speaker.parameters(), grad_clip)
-    optimizer.step()
-    return float(loss.item())
 
 
 def generate_instructions(speaker: CrossMapSpeaker, tokenizer: InstructionTokenizer,
