@@ -65,7 +65,8 @@ def test_unknown_keys_are_refused_by_name(cls: type[RunConfig]) -> None:
 
 def test_one_optimizer_block() -> None:
     block = {f.name for f in dataclasses.fields(RunConfig)}
-    assert block == {"lr", "betas", "weight_decay", "grad_clip"}
+    assert block == {"lr", "betas", "weight_decay", "grad_clip", "optimizer", "warmup_updates", "lr_decay",
+                     "lr_min_ratio"}
     for cls in (TrainConfig, DBTConfig, SpeakerRunConfig):
         assert issubclass(cls, RunConfig)
         assert not block & set(cls.__dict__.get("__annotations__", {})), f"{cls.__name__} redeclares Adam fields"
@@ -159,9 +160,9 @@ def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch
 
 def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "run.json").write_text(json.dumps({"model": "cmt", "ablation": "none",
-                                                   "train_config": {**OLD_TRAIN, "lr_decay": 0.5}}))
+                                                   "train_config": {**OLD_TRAIN, "momentum": 0.5}}))
     assert main(["train", "--world", str(tmp_path), "--out", str(tmp_path), "--resume"]) == 2
-    assert "TrainConfig: unknown key(s) 'lr_decay'" in capsys.readouterr().err
+    assert "TrainConfig: unknown key(s) 'momentum'" in capsys.readouterr().err
 
 
 def test_one_max_steps_default() -> None:

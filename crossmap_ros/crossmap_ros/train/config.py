@@ -73,6 +73,7 @@ class TrainConfig(RunConfig):
 
     def validate(self) -> TrainConfig:
         """Refuse at the start what would fail mid-run (a period of 0 divides by zero at update 1)."""
+        self.check_optimizer()  # the CLI sets fields after construction, so __post_init__ saw the preset
         for name in ("updates", "batch_size", "eval_every", "eval_batch_size", "checkpoint_every",
                      "log_every", "max_steps"):
             if getattr(self, name) <= 0:

@@ -87,6 +87,7 @@ class DBTConfig(RunConfig):
     has it, model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights, optimizers and losses fp32."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.variant not in VARIANTS:
             raise ValueError(f"unknown variant {self.variant!r}; choose from {VARIANTS}")
         if self.epochs < 0 or self.epoch_updates <= 0 or self.pretrain_updates < 0:

@@ -45,6 +45,7 @@ class SpeakerRunConfig(RunConfig):
     model/precision.py), `fp32`, `bf16` or `fp16` (CUDA); weights and loss fp32."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.features not in FEATURES:
             raise ValueError(f"unknown speaker features {self.features!r}; choose from {FEATURES}")
         if self.mask_schedule is None:
