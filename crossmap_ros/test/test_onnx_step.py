@@ -15,6 +15,7 @@ from crossmap_ros.model.checkpoint import CheckpointError, save_checkpoint
 from crossmap_ros.model.inference import NavigationPolicy
 from crossmap_ros.model.onnx_step import STEP_FILE, OnnxStep, export_step_file
 from crossmap_ros.model.policy_loader import load_policy
+from crossmap_ros.model.registry import MODEL_KINDS
 from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset
@@ -29,7 +30,13 @@ pytest.importorskip("onnxruntime", reason="onnxruntime is not installed (require
 def _checkpoint(directory: Path, seed: int = 0, **overrides: object) -> Path:
     torch.manual_seed(seed)
     config = model_config("cmt", TrainConfig(model_size="tiny", max_steps=6, model_overrides=overrides), FEATURE_DIM)
-    save_policy(directory, build_model("cmt", config), {"update": 1, "ablation": "none", "max_steps": 6})
+    if config.normalize_features:  # statistics far from 0 and 1 (a graph that lost them would differ)
+        model = MODEL_KINDS["cmt"].model_class(config)
+        g = torch.Generator().manual_seed(seed)
+        model.view_norm.set_statistics(torch.randn(FEATURE_DIM, generator=g), torch.rand(FEATURE_DIM, generator=g) + 0.2)
+    else:
+        model = build_model("cmt", config)
+    save_policy(directory, model, {"update": 1, "ablation": "none", "max_steps": 6})
     return directory
 
 
@@ -38,7 +45,8 @@ def world_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_grid_world(tmp_path_factory.mktemp("grid"))
 
 
-@pytest.fixture(scope="module", params=[{}, {"word_attention": True}], ids=["paper", "word_attention"])
+@pytest.fixture(scope="module", params=[{}, {"word_attention": True}, {"normalize_features": True}],
+                ids=["paper", "word_attention", "normalize_features"])
 def exported(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
     checkpoint = _checkpoint(tmp_path_factory.mktemp("cmt") / "best", **request.param)
     export_step_file(load_policy(checkpoint).model, checkpoint)

@@ -45,7 +45,11 @@ no longer forces one mask per episode; `masked_path_loss` removed (it never trai
 path-masking loss is `train/losses.path_masking_loss`, which scores masking and teacher forcing in
 one forward); the `word_attention` option (the decoder also attends
 to the word states; off by default, so the paper's model and old checkpoints are unchanged) and
-its `word_attention_layer` (where in the decoder; old checkpoints keep the second layer).
+its `word_attention_layer` (where in the decoder; old checkpoints keep the second layer); the
+`init_std` and `normalize_features` options (issue 24; off by default, so old checkpoints load and
+run unchanged): with the latter every view-feature input (views, cand_feats, the first F channels
+of action tokens, in `forward`, `step` and `action_features`) is standardised by the buffers
+`view_norm.mean`/`view_norm.std` before environment dropout.
 """
 
 from __future__ import annotations
@@ -60,7 +64,7 @@ from torch import nn
 from ..world.geometry import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM
 from .config import CMTConfig
 from .language import SubwordEmbedding
-from .layers import CrossBlock, CrossModalBlock, KeyValue, SelfBlock, causal_mask, key_mask
+from .layers import CrossBlock, CrossModalBlock, FeatureNorm, KeyValue, SelfBlock, causal_mask, init_normal, key_mask
 
 
 @dataclass
@@ -175,6 +179,9 @@ class CrossMapTransformer(nn.Module):
         self.drop = nn.Dropout(c.dropout)
         for p in (self.view_cls, self.mask_token, self.stop):
             nn.init.normal_(p, std=0.02)
+        self.view_norm = FeatureNorm(c.view_dim) if c.normalize_features else None
+        if c.init_std > 0:
+            init_normal(self, c.init_std, keep=self.words.pretrained_parts())
 
     # ----- encoders -------------------------------------------------------------------------
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> TextMemory:
@@ -232,8 +239,15 @@ class CrossMapTransformer(nn.Module):
             )
         return self.lang_ln(lang[:, 0]), self.vis_ln(v[:, 0])
 
-    def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
-        return apply_env_mask(x, env, self.config.view_dim)
+    def _normalize(self, x: torch.Tensor) -> torch.Tensor:
+        """View features (..., F[+k]) standardised by the train split's statistics when
+        config.normalize_features (unchanged otherwise)."""
+        return x if self.view_norm is None else self.view_norm(x)
+
+    def _visual(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
+        """A view-feature input as the model reads it: normalised, then environment dropout (a
+        dropped channel reads as the train mean)."""
+        return apply_env_mask(self._normalize(x), env, self.config.view_dim)
 
     # ----- action decoder -------------------------------------------------------------------
     def _score(
@@ -287,6 +301,7 @@ class CrossMapTransformer(nn.Module):
         afterwards). `trainable=True` keeps the model's mode and the graph, so a loss on o_a
         trains the CMT's first action layer (DBT's mutual training); environment dropout, drawn
         per instruction in `encode_text`, does not apply to it."""
+        action_inputs = self._normalize(action_inputs)
         if trainable:
             o_a = self._first_action_layer(action_inputs, None)
         else:
@@ -305,9 +320,9 @@ class CrossMapTransformer(nn.Module):
         if t > self.config.max_actions:
             raise ValueError(f"{t} steps exceed config.max_actions={self.config.max_actions}")
         text = self.encode_text(batch.input_ids, batch.attention_mask)
-        views = self._env_drop(batch.views, text.env_mask)
-        cand_feats = self._env_drop(batch.cand_feats, text.env_mask)
-        actions = self._env_drop(batch.action_inputs, text.env_mask)
+        views = self._visual(batch.views, text.env_mask)
+        cand_feats = self._visual(batch.cand_feats, text.env_mask)
+        actions = self._visual(batch.action_inputs, text.env_mask)
 
         bi, ti = batch.step_mask.bool().nonzero(as_tuple=True)
         h_l, h_v = self._encode_step(text.select(bi), views[bi, ti], batch.view_angles[bi, ti])
@@ -356,9 +371,9 @@ class CrossMapTransformer(nn.Module):
         t = 0 if cache is None else cache.length
         if t >= self.config.max_actions:
             raise ValueError(f"step {t} exceeds config.max_actions={self.config.max_actions}")
-        views = self._env_drop(views, text.env_mask)
-        cand_feats = self._env_drop(cand_feats, text.env_mask)
-        action_input = self._env_drop(action_input, text.env_mask)
+        views = self._visual(views, text.env_mask)
+        cand_feats = self._visual(cand_feats, text.env_mask)
+        action_input = self._visual(action_input, text.env_mask)
         h_l, h_v = self._encode_step(text, views, view_angles)
         x = self._action_tokens(action_input.unsqueeze(1), t, None)
         o_a, kv1 = self.action_layer1(x, past=None if cache is None else cache.layers[0])

@@ -63,6 +63,16 @@ def _check_words(name: str, config: Any) -> None:
             f"config asks for {config.vocab_size}x{config.word_dim}"
         )
 
+def _check_recipe(name: str, config: Any) -> None:
+    """The optional training-recipe fields of issue 24 (init_std, normalize_features)."""
+    std = config.init_std
+    if isinstance(std, bool) or not isinstance(std, (int, float)) or not 0.0 <= std < 1.0:
+        raise ValueError(f"{name}: init_std must be a number in [0, 1) (0: PyTorch's initialisation), got {std!r}")
+    if not isinstance(config.normalize_features, bool):
+        raise ValueError(f"{name}: normalize_features must be true or false, got {config.normalize_features!r}")
+
+
+
 @dataclass
 class CMTConfig(_JsonConfig):
     """CrossMap Transformer hyper-parameters (Table 1 of the paper for `paper()`)."""
@@ -89,6 +99,15 @@ class CMTConfig(_JsonConfig):
     measured: a step cannot see what earlier steps read); 1, between the fuse and the second
     causal layer, so each step's self-attention sees the words every earlier step attended to,
     as a recurrent decoder carries its attention forward."""
+    init_std: float = 0.0
+    """Initialise every Linear and Embedding weight from N(0, init_std), biases to 0 and LayerNorms
+    to 1/0 (layers.init_normal; 0.02 in HAMT and DUET); the pretrained MiniLM tables are kept.
+    0: PyTorch's default initialisation, as before the field existed."""
+    normalize_features: bool = False
+    """Standardise every view-feature input (panorama views, candidates, the feature part of action
+    tokens) by the train split's per-channel mean and std, stored as the model's buffers
+    `view_norm.mean`/`view_norm.std` (train/config.build_model computes them), so every loader and
+    the ONNX step apply them. False: raw features, as before the field existed."""
 
     def __post_init__(self) -> None:
         _check_heads("CMTConfig", self.hidden, self.heads)
@@ -99,6 +118,7 @@ class CMTConfig(_JsonConfig):
         if self.word_attention_layer not in (1, 2):
             raise ValueError(f"CMTConfig: word_attention_layer must be 1 or 2, not {self.word_attention_layer}")
         _check_words("CMTConfig", self)
+        _check_recipe("CMTConfig", self)
 
     @classmethod
     def paper(cls, view_dim: int) -> CMTConfig:
@@ -125,11 +145,16 @@ class Seq2SeqConfig(_JsonConfig):
     word_dim: int = MINILM_DIM
     pretrained_words: bool = True
     freeze_words: bool = False
+    init_std: float = 0.0
+    """As CMTConfig.init_std; the LSTMs keep PyTorch's uniform initialisation."""
+    normalize_features: bool = False
+    """As CMTConfig.normalize_features."""
 
     def __post_init__(self) -> None:
         if self.view_dim <= 0 or self.hidden <= 0 or self.max_actions <= 0:
             raise ValueError("Seq2SeqConfig: view_dim, hidden and max_actions must be positive")
         _check_words("Seq2SeqConfig", self)
+        _check_recipe("Seq2SeqConfig", self)
 
     @classmethod
     def paper(cls, view_dim: int) -> Seq2SeqConfig:

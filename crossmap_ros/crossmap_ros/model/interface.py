@@ -22,6 +22,9 @@ class NavigationModel(Protocol):
     supports_path_masking: bool
     """Whether `forward(batch, mask_actions)` and `sample_path_mask` exist: pre-training adds the
     cross-modal path-masking loss only for such models."""
+    view_norm: Any
+    """layers.FeatureNorm of the view features when config.normalize_features, else None
+    (train/config.build_model sets its statistics)."""
 
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> Any:
         """The instruction memory that `step` reads (selectable by episode: `.select(index)`)."""

@@ -210,6 +210,7 @@ class SubwordEmbedding(nn.Module):
         self.norm = nn.LayerNorm(word_dim, eps=1e-12)
         self.proj = nn.Linear(word_dim, hidden) if word_dim != hidden else nn.Identity()
         self.drop = nn.Dropout(dropout)
+        self.pretrained = pretrained
         nn.init.normal_(self.word.weight, std=0.02)
         nn.init.normal_(self.position.weight, std=0.02)
         if pretrained:
@@ -220,6 +221,11 @@ class SubwordEmbedding(nn.Module):
                 self.norm.weight.copy_(w["ln_weight"])
                 self.norm.bias.copy_(w["ln_bias"])
         self.word.weight.requires_grad_(not freeze)
+
+    def pretrained_parts(self) -> tuple[nn.Module, ...]:
+        """The modules that hold MiniLM's values (word, position, LayerNorm); none when not
+        pretrained. A re-initialisation (layers.init_normal) must leave them alone."""
+        return (self.word, self.position, self.norm) if self.pretrained else ()
 
     def forward(self, input_ids: torch.Tensor) -> torch.Tensor:
         """(B, L) ids -> (B, L, hidden)."""

@@ -152,6 +152,59 @@ class CrossModalBlock(CrossBlock):
         return x + self.self_attn(self.ln_self(x), mask=mask)[0]
 
 
+class FeatureNorm(nn.Module):
+    """(x - mean) / std over the first `dim` channels of x (..., dim[+k]); the rest (angles) pass.
+
+    Why: view features of different sources live on different scales (sparse geometry channels,
+    ResNet activations), and a transformer trained from scratch starts best from inputs of mean 0
+    and variance 1. The statistics are buffers, so they travel in the checkpoint's safetensors, are
+    restored by every loader and are constants of the exported ONNX step. Until `set_statistics`
+    they are 0 and 1 (the identity); train/config.build_model sets the train split's.
+    """
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+
+    def set_statistics(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        """Use per-channel `mean` and `std` (dim,); ValueError for another shape, non-finite values
+        or a std that is not positive."""
+        for name, value in (("mean", mean), ("std", std)):
+            if tuple(value.shape) != tuple(self.mean.shape) or not bool(torch.isfinite(value).all()):
+                raise ValueError(f"FeatureNorm: {name} must be {tuple(self.mean.shape)} and finite, "
+                                 f"got shape {tuple(value.shape)}")
+        if not bool((std > 0).all()):
+            raise ValueError("FeatureNorm: std must be > 0 in every channel")
+        with torch.no_grad():
+            self.mean.copy_(mean)
+            self.std.copy_(std)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        dim = self.mean.shape[0]
+        normed = (x[..., :dim] - self.mean) / self.std
+        return normed if x.shape[-1] == dim else torch.cat([normed, x[..., dim:]], dim=-1)
+
+
+def init_normal(model: nn.Module, std: float, keep: tuple[nn.Module, ...] = ()) -> None:
+    """Re-initialise `model`: Linear and Embedding weights ~ N(0, std), Linear biases 0, LayerNorm
+    weight 1 and bias 0 (BERT's, HAMT's and DUET's initialisation, std 0.02), except the modules in
+    `keep` (pretrained tables); other modules (LSTMs, learned vectors) keep theirs."""
+    kept = {id(module) for module in keep}
+    with torch.no_grad():
+        for module in model.modules():
+            if id(module) in kept:
+                continue
+            if isinstance(module, (nn.Linear, nn.Embedding)):
+                nn.init.normal_(module.weight, std=std)
+                if isinstance(module, nn.Linear) and module.bias is not None:
+                    nn.init.zeros_(module.bias)
+            elif isinstance(module, nn.LayerNorm) and module.elementwise_affine:
+                nn.init.ones_(module.weight)
+                if module.bias is not None:
+                    nn.init.zeros_(module.bias)
+
+
 def key_mask(valid: torch.Tensor) -> torch.Tensor:
     """(B, S) bool valid keys -> (B, 1, 1, S) attention mask broadcast over heads and queries."""
     return valid[:, None, None, :]

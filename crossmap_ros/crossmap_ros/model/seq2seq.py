@@ -25,6 +25,7 @@ from ..world.geometry import EDGE_ANGLE_DIM, VIEW_ANGLE_DIM
 from .cmt import NavBatch, NavOutput, apply_env_mask
 from .config import Seq2SeqConfig
 from .language import SubwordEmbedding
+from .layers import FeatureNorm, init_normal
 
 
 @dataclass
@@ -78,6 +79,9 @@ class Seq2SeqAgent(nn.Module):
         self.cand_in = nn.Linear(c.view_dim + EDGE_ANGLE_DIM, h)
         self.stop = nn.Parameter(torch.randn(h) * 0.02)
         self.drop = nn.Dropout(c.dropout)
+        self.view_norm = FeatureNorm(c.view_dim) if c.normalize_features else None
+        if c.init_std > 0:
+            init_normal(self, c.init_std, keep=self.words.pretrained_parts())
 
     def encode_text(self, input_ids: torch.Tensor, attention_mask: torch.Tensor) -> Seq2SeqText:
         mask = attention_mask.bool()
@@ -98,8 +102,10 @@ class Seq2SeqAgent(nn.Module):
             self.drop(context), mask, torch.tanh(self.init_h(h[-1])), self.init_c(c[-1]), env
         )
 
-    def _env_drop(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
-        return apply_env_mask(x, env, self.config.view_dim)
+    def _visual(self, x: torch.Tensor, env: torch.Tensor | None) -> torch.Tensor:
+        """A view-feature input as the CMT reads it: normalised when config.normalize_features,
+        then environment dropout."""
+        return apply_env_mask(x if self.view_norm is None else self.view_norm(x), env, self.config.view_dim)
 
     def step(
         self,
@@ -117,9 +123,9 @@ class Seq2SeqAgent(nn.Module):
         if t >= self.config.max_actions:
             raise ValueError(f"step {t} exceeds config.max_actions={self.config.max_actions}")
         h, c = (text.h0, text.c0) if cache is None else (cache.h, cache.c)
-        views = self._env_drop(views, text.env_mask)
-        cand_feats = self._env_drop(cand_feats, text.env_mask)
-        action_input = self._env_drop(action_input, text.env_mask)
+        views = self._visual(views, text.env_mask)
+        cand_feats = self._visual(cand_feats, text.env_mask)
+        action_input = self._visual(action_input, text.env_mask)
         v = _attend(h, self.drop(self.view_in(torch.cat([views, view_angles], -1))), None)
         x = torch.cat([self.drop(self.action_in(action_input)), v], dim=-1)
         h, c = self.decoder(x, (h, c))

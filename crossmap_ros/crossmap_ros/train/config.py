@@ -16,6 +16,7 @@ from crossmap_ros.train.run_config import RunConfig
 
 if TYPE_CHECKING:
     from crossmap_ros.model.interface import NavigationModel
+    from crossmap_ros.train.training_world import TrainingWorld
 
 MODEL_KINDS = registry.NAVIGATION_KINDS
 
@@ -124,6 +125,27 @@ def model_config(kind: str, config: TrainConfig, view_dim: int) -> Any:
     return dataclasses.replace(base, **overrides)
 
 
-def build_model(kind: str, model_cfg: Any) -> NavigationModel:
-    """Instantiate the navigation model of `kind` (model/registry.py) for a config."""
-    return registry.MODEL_KINDS[kind].model_class(model_cfg)
+def build_model(kind: str, model_cfg: Any, world: TrainingWorld | None = None) -> NavigationModel:
+    """Instantiate the navigation model of `kind` (model/registry.py) for a config.
+
+    With `model_cfg.normalize_features` the model's view statistics are set from `world`'s train
+    split (`view_statistics`), which is then required: a model that silently read raw features
+    would not be the recipe asked for."""
+    model = registry.MODEL_KINDS[kind].model_class(model_cfg)
+    if model_cfg.normalize_features:
+        if world is None:
+            raise ValueError(f"{type(model_cfg).__name__}: normalize_features=True needs the training world "
+                             "(build_model(kind, config, world)) for the train split's feature statistics")
+        import torch
+
+        mean, std = view_statistics(world)
+        model.view_norm.set_statistics(torch.from_numpy(mean), torch.from_numpy(std))
+    return model
+
+
+def view_statistics(world: TrainingWorld) -> tuple[Any, Any]:
+    """Per-channel mean and std (F,) of the view features over every node of the train split's
+    scans: the houses the agent learns in, the nodes off the reference paths included (it visits
+    them in sampled fine-tuning); never a validation-only house."""
+    scans = sorted({episode.scan for episode in world.world.split("train")})
+    return world.tables.view_statistics(scans)

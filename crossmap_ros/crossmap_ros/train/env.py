@@ -10,7 +10,7 @@ as R2R follower training requires.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +26,8 @@ from crossmap_ros.world.geometry import (
 
 STOP = 0
 """Action index of STOP; candidate j is action 1 + j."""
+STATISTICS_CHUNK = 1 << 22
+"""float64 values per chunk of `WorldTables.view_statistics` (32 MB)."""
 
 
 @dataclass
@@ -132,6 +134,32 @@ class WorldTables:
     def panoramas(self, nodes: np.ndarray) -> np.ndarray:
         """(K, 36, F) float32 panorama features of global node ids `nodes` (a fresh array)."""
         return self.features[self.feature_row[nodes]].astype(np.float32, copy=False)
+
+    def view_statistics(self, scans: Iterable[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Per-channel mean and std (F,) float32 of the 36 view features of every node of `scans`.
+
+        Read in chunks and merged in float64 (Chan's pairwise update), so a memory-mapped ResNet
+        store is never loaded whole and a large mean costs no precision. A channel whose std is
+        below 1e-6 (constant, e.g. unused in these scans) gets std 1: it is centred, not blown up.
+        KeyError naming the scans the tables do not have.
+        """
+        wanted = set(scans)
+        missing = sorted(wanted - {scan for scan, _ in self.keys})
+        if missing or not wanted:
+            raise KeyError(f"view statistics: no nodes of scan(s) {missing or '(none given)'} in the tables")
+        rows = np.unique(self.feature_row[[i for i, (scan, _) in enumerate(self.keys) if scan in wanted]])
+        dim = self.feature_dim
+        chunk = max(1, STATISTICS_CHUNK // (NUM_VIEWS * dim))
+        count, mean, m2 = 0, np.zeros(dim), np.zeros(dim)
+        for start in range(0, len(rows), chunk):
+            x = np.asarray(self.features[rows[start:start + chunk]], dtype=np.float64).reshape(-1, dim)
+            n, part_mean = len(x), x.mean(axis=0)
+            delta, total = part_mean - mean, count + len(x)
+            m2 += ((x - part_mean) ** 2).sum(axis=0) + delta**2 * count * n / total
+            mean += delta * n / total
+            count = total
+        std = np.sqrt(m2 / count)
+        return mean.astype(np.float32), np.where(std < 1e-6, 1.0, std).astype(np.float32)
 
     def node_ids(self, scan: str, viewpoints: Sequence[str]) -> np.ndarray:
         return np.asarray([self.index[(scan, vp)] for vp in viewpoints], dtype=np.int64)
