@@ -75,6 +75,8 @@ def test_set_lr_sets_every_group_and_says_what() -> None:
     ({"lr_min_ratio": 1.5}, r"lr_min_ratio must lie in \[0, 1\], got 1.5"),
     ({"lr": 0.0}, "lr must be > 0, got 0.0"),
     ({"weight_decay": -0.01}, "weight_decay must be >= 0, got -0.01"),
+    ({"lr_min_ratio": 0.1}, "lr_min_ratio=0.1 does nothing without lr_decay"),
+    ({"optimizer": "adamw"}, "optimizer='adamw' with weight_decay=0 is Adam"),
 ])
 def test_every_phase_refuses_a_bad_field_by_name(fields: dict, problem: str) -> None:
     for cls in (TrainConfig, DBTConfig, SpeakerRunConfig):
@@ -131,7 +133,7 @@ def test_default_is_the_adam_of_before() -> None:
 
 def test_adam_refuses_adamw_instead_of_training_adam() -> None:
     with pytest.raises(ValueError, match="optimizer='adamw', but this loop builds .* make_optimizer"):
-        RunConfig(optimizer="adamw").adam(torch.nn.Linear(2, 2))
+        RunConfig(optimizer="adamw", weight_decay=0.01).adam(torch.nn.Linear(2, 2))
 
 
 def _tiny_seq2seq() -> torch.nn.Module:

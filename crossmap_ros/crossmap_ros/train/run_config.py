@@ -78,6 +78,12 @@ class RunConfig:
             raise ValueError(f"{name}: lr must be > 0, got {self.lr!r}")
         if self.weight_decay < 0.0:
             raise ValueError(f"{name}: weight_decay must be >= 0, got {self.weight_decay!r}")
+        if self.lr_decay == "none" and self.lr_min_ratio != 0.0:
+            raise ValueError(f"{name}: lr_min_ratio={self.lr_min_ratio!r} does nothing without lr_decay "
+                             "(linear or cosine)")
+        if self.optimizer == "adamw" and self.weight_decay == 0.0:
+            raise ValueError(f"{name}: optimizer='adamw' with weight_decay=0 is Adam; set weight_decay "
+                             "(0.01 in HAMT and DUET) or use optimizer='adam'")
 
     # ----- learning-rate schedule ---------------------------------------------------------
     def lr_at(self, update: int, updates: int) -> float:
