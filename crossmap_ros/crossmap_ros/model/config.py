@@ -63,6 +63,7 @@ def _check_words(name: str, config: Any) -> None:
             f"config asks for {config.vocab_size}x{config.word_dim}"
         )
 
+
 def _check_recipe(name: str, config: Any) -> None:
     """The optional training-recipe fields of issue 24 (init_std, normalize_features)."""
     std = config.init_std
@@ -70,7 +71,6 @@ def _check_recipe(name: str, config: Any) -> None:
         raise ValueError(f"{name}: init_std must be a number in [0, 1) (0: PyTorch's initialisation), got {std!r}")
     if not isinstance(config.normalize_features, bool):
         raise ValueError(f"{name}: normalize_features must be true or false, got {config.normalize_features!r}")
-
 
 
 @dataclass
