@@ -143,3 +143,26 @@ def test_sigterm_stops_with_a_checkpoint_and_either_format_resumes_exactly(
 def _updates(path: Path) -> list[str]:
     with path.open() as f:
         return [row["update"] for row in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize("phase", sorted(PHASES))
+def test_every_optimizer_step_runs_at_the_schedules_lr(phase: str, world_dir: Path, cmt_dir: Path,
+                                                       tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The driver's one optimizer step sets each optimizer's lr from the config's schedule for
+    the update it runs (RunConfig.set_lr), so warm-up and decay reach every phase."""
+    run = PHASES[phase](world_dir, cmt_dir, tmp_path / phase, False)
+    run.config = dataclasses.replace(run.config, warmup_updates=3, lr_decay="cosine", lr_min_ratio=0.1)
+    seen: list[tuple[int, int, float]] = []
+    real_step = torch.optim.Adam.step
+
+    def step(optimizer: torch.optim.Optimizer, *args, **kwargs):
+        seen.append((run.counters.update, run.total_updates, optimizer.param_groups[0]["lr"]))
+        return real_step(optimizer, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", step)
+    run.run()
+    main_loop = [(done, lr) for done, total, lr in seen if total == run.total_updates]
+    assert sorted({done for done, _ in main_loop}) == list(range(run.total_updates))  # DBT: two optimizers
+    for done, lr in main_loop:
+        assert lr == pytest.approx(run.config.lr_at(done, run.total_updates))
+    assert main_loop[0][1] == pytest.approx(run.config.lr / 3) and main_loop[-1][1] < run.config.lr

@@ -65,7 +65,8 @@ def test_unknown_keys_are_refused_by_name(cls: type[RunConfig]) -> None:
 
 def test_one_optimizer_block() -> None:
     block = {f.name for f in dataclasses.fields(RunConfig)}
-    assert block == {"lr", "betas", "weight_decay", "grad_clip"}
+    assert block == {"lr", "betas", "weight_decay", "grad_clip", "optimizer", "warmup_updates", "lr_decay",
+                     "lr_min_ratio"}
     for cls in (TrainConfig, DBTConfig, SpeakerRunConfig):
         assert issubclass(cls, RunConfig)
         assert not block & set(cls.__dict__.get("__annotations__", {})), f"{cls.__name__} redeclares Adam fields"
@@ -103,6 +104,17 @@ def test_nav_resume_refuses_every_recipe_change_by_name(tmp_path: Path, flags: l
         train_command.resolve_config(_train_args(tmp_path, "--resume", *flags))
     same = train_command.resolve_config(_train_args(tmp_path, "--resume", "--seed", "0", "--batch-size", "50"))
     assert same[3] == {}  # a flag that repeats the record changes nothing
+
+
+def test_a_decaying_run_keeps_its_length_on_resume(tmp_path: Path) -> None:
+    """--updates may change on resume, except where the lr decays to the run's end: another length
+    would put the rest of the run on another curve."""
+    decaying = {**OLD_TRAIN, "lr_decay": "cosine", "warmup_updates": 10}
+    (tmp_path / "run.json").write_text(json.dumps({"model": "cmt", "ablation": "none", "world": "w",
+                                                   "world_size": 1, "train_config": decaying, "model_config": {}}))
+    with pytest.raises(ValueError, match="decays its lr .cosine. to its end"):
+        train_command.resolve_config(_train_args(tmp_path, "--resume", "--updates", "9000"))
+    assert train_command.resolve_config(_train_args(tmp_path, "--resume", "--lr", "1e-4"))[3] == {"lr": [0.0005, 1e-4]}
 
 
 def test_allowed_resume_changes_are_recorded_in_run_json(tmp_path: Path) -> None:
@@ -159,9 +171,9 @@ def test_dbt_and_speaker_resume_read_todays_run_json(tmp_path: Path, monkeypatch
 
 def test_a_bad_key_in_run_json_is_a_clear_cli_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "run.json").write_text(json.dumps({"model": "cmt", "ablation": "none",
-                                                   "train_config": {**OLD_TRAIN, "lr_decay": 0.5}}))
+                                                   "train_config": {**OLD_TRAIN, "momentum": 0.5}}))
     assert main(["train", "--world", str(tmp_path), "--out", str(tmp_path), "--resume"]) == 2
-    assert "TrainConfig: unknown key(s) 'lr_decay'" in capsys.readouterr().err
+    assert "TrainConfig: unknown key(s) 'momentum'" in capsys.readouterr().err
 
 
 def test_one_max_steps_default() -> None:
@@ -184,7 +196,7 @@ def test_the_block_builds_adam_and_clips() -> None:
 
     model = torch.nn.Linear(2, 1)
     model.bias.requires_grad_(False)
-    adam = preset("paper").adam(model)
+    adam = preset("paper").make_optimizer(model)
     assert adam.defaults["betas"] == (0.99, 0.9) and len(adam.param_groups[0]["params"]) == 1
     for clip, norm in ((0.0, 30.0), (1.0, 1.0)):  # 0: no clipping (DBT used to clip to norm 0)
         model.weight.grad = torch.tensor([[18.0, 24.0]])

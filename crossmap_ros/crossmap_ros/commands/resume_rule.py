@@ -46,6 +46,11 @@ def apply_on_resume(config: Config, given: Mapping[str, Any], out: Path,
         if value is None or _same(value, recorded):
             continue
         flag = (flags or {}).get(field, "--" + field.replace("_", "-"))
+        if field in ("updates", "epochs") and getattr(config, "lr_decay", "none") != "none":
+            raise ResumeConflict(
+                f"{flag} {value!r}: the run in {out} decays its lr ({config.lr_decay}) to its end at "
+                f"{field}={recorded!r}; another length would put the rest of the run on another curve "
+                "(the lr jumps); start a new --out with the length it should have")
         if field not in MAY_CHANGE:
             raise ResumeConflict(
                 f"{flag} {value!r}: the run in {out} was started with {field}={recorded!r}, and --resume keeps "

@@ -93,9 +93,13 @@ class Phase(ABC):
     def autocast(self) -> Any:
         return autocast(self.precision.used, self.device)
 
-    def update_models(self, loss: torch.Tensor, models: Sequence[tuple[nn.Module, torch.optim.Optimizer]]) -> None:
+    def update_models(self, loss: torch.Tensor, models: Sequence[tuple[nn.Module, torch.optim.Optimizer]],
+                      schedule: tuple[int, int] | None = None) -> None:
         """One optimizer update of each (model, optimizer) from one backward of `loss`: loss
-        scaling, DDP gradient averaging, and each model clipped by its own norm (RunConfig)."""
+        scaling, DDP gradient averaging, each model clipped by its own norm, and the lr of the
+        config's schedule (RunConfig.set_lr) at `schedule` = (updates done, updates in all), by
+        default the phase's own."""
+        done, total = schedule or (self.counters.update, self.total_updates)
         for _, optimizer in models:
             optimizer.zero_grad(set_to_none=True)
         self.scaler.scale(loss).backward()
@@ -103,6 +107,7 @@ class Phase(ABC):
             dist_utils.average_gradients(model, self.info)
             self.scaler.unscale_(optimizer)
             self.config.clip_gradients(model)
+            self.config.set_lr(optimizer, done, total)
             self.scaler.step(optimizer)
         self.scaler.update()
 

@@ -98,11 +98,11 @@ class Trainer(Phase):
         blind = options.ablation == "no_vision"
         self.env = NavEnv(self.tables, config.max_steps, blind)
         torch.manual_seed(config.seed)  # identical initial weights on every rank
-        self.model = build_model(options.model, self.model_config).to(device)
+        self.model = build_model(options.model, self.model_config, setup).to(device)
         dist_utils.broadcast_parameters(self.model, info)
         torch.manual_seed(config.seed * 1000 + 1 + info.rank)  # per-rank dropout streams
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7 + info.rank)
-        self.optimizer = config.adam(self.model)
+        self.optimizer = config.make_optimizer(self.model)
         self.best = -1.0
         self.eval_rows = {split: self._eval_rows(len(self.data[split])) for split in VAL_SPLITS
                           if split in self.data}

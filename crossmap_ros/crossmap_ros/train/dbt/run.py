@@ -129,8 +129,8 @@ class DBTRun(Phase):
         self.cmt_config = model_config("cmt", TrainConfig(model_size=c.model_size, max_steps=c.max_steps),
                                        self.tables.feature_dim)
         torch.manual_seed(c.seed)
-        self.cmt = build_model("cmt", self.cmt_config).to(self.device)
-        self.cmt_opt = c.adam(self.cmt)
+        self.cmt = build_model("cmt", self.cmt_config, setup).to(self.device)
+        self.cmt_opt = c.make_optimizer(self.cmt)
         self.features: PathFeatures | None = None
         """What the speaker describes from (no gradient)."""
         self.train_features: PathFeatures | None = None
@@ -142,7 +142,7 @@ class DBTRun(Phase):
             self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual) if dbt else self.features
             dim = self.cmt_config.hidden if dbt else self.tables.feature_dim + 5
             self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
-            self.speaker_opt = c.adam(self.speaker)
+            self.speaker_opt = c.make_optimizer(self.speaker)
         torch.manual_seed(c.seed * 1000 + 1)
         self.generator = torch.Generator().manual_seed(c.seed * 1000 + 7)
         self.state = DBTState()
@@ -219,8 +219,9 @@ class DBTRun(Phase):
         return epoch_end
 
     # ----- steps -----------------------------------------------------------------------------
-    def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor) -> float:
-        self.update_models(loss, [(model, optimizer)])
+    def _step(self, optimizer: torch.optim.Optimizer, model: torch.nn.Module, loss: torch.Tensor,
+              schedule: tuple[int, int] | None = None) -> float:
+        self.update_models(loss, [(model, optimizer)], schedule)
         return float(loss.item())
 
     def _joint_step(self, cmt_loss: torch.Tensor, speaker_loss: torch.Tensor) -> None:
@@ -393,7 +394,8 @@ class DBTRun(Phase):
             batch = speaker_batch(self.features, path_record(self.tables, train, rows, c.max_steps),
                                   train, rows, self.device)
             self._step(self.speaker_opt, self.speaker,
-                       speaker_loss(self.speaker, batch, "causal", self.generator, self.precision.used))
+                       speaker_loss(self.speaker, batch, "causal", self.generator, self.precision.used),
+                       (s.speaker_steps, c.speaker_updates_total))
             s.speaker_steps += 1  # Speaker-Follower's speaker: causal masking only
             bar.update(1)
         bar.close()

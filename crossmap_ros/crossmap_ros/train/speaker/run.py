@@ -76,7 +76,7 @@ class SpeakerRun(Phase):
         scenes = scene_dim(self.tables.feature_dim) if config.node_scene else 0
         self.speaker = CrossMapSpeaker(speaker_config(config.size, dim, config.max_steps, config.max_tokens,
                                                       scenes)).to(self.device)
-        self.optimizer = config.adam(self.speaker)
+        self.optimizer = config.make_optimizer(self.speaker)
         self.generator = torch.Generator().manual_seed(config.seed * 1000 + 7)
         self.best = -1.0
 
