@@ -79,6 +79,25 @@ def test_shipped_model_keeps_its_success_rate(shipped: Path, card: dict, world_d
     assert describer.describe(world, episodes[0].scan, episodes[0].path).strip()
 
 
+def test_the_shipped_speaker_still_writes_its_cards_examples(shipped: Path, card: dict, world_dir: Path) -> None:
+    """The card's val_unseen examples, described again at the card's beam: the speaker (and the o_a
+    it reads) did not change under the card. Beam search on another CPU may round one token apart,
+    hence all but one must match word for word."""
+    from crossmap_ros.model.describe import PathDescriber
+    from crossmap_ros.world.world import World
+
+    world = World.load(world_dir)
+    by_id = {str(ep.path_id): ep for ep in world.split("val_unseen")}
+    examples = card["metrics"]["speaker"]["val_unseen"]["examples"]
+    describer = PathDescriber.from_checkpoints(shipped / "cmt", shipped / "speaker")
+    episodes = [by_id[str(example["path_id"])] for example in examples]
+    texts = describer.describe_episodes(world, episodes, card["metrics"]["decoding"]["beam"])
+    same = sum(text == example["speaker"] for text, example in zip(texts, examples))
+    assert len(examples) >= 3 and same >= len(examples) - 1, (
+        f"{len(examples) - same} of {len(examples)} card examples are described differently now: "
+        f"{[t for t, e in zip(texts, examples) if t != e['speaker']]} (re-export, or fix the regression)")
+
+
 class _Recorder:
     """A policy that remembers every episode's instruction, step inputs and decisions."""
 

@@ -70,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
             "crossmap", "export-model", "--checkpoint", str(args.checkpoint), "--speaker", str(speaker),
             "--world", str(args.world), "--out", str(args.out), "--dtype", args.dtype, "--beam", str(args.beam),
             *(item for command in args.commands for item in ("--command", command)),
+            *(("--commit", args.commit) if args.commit else ()),
             *(("--provenance-from", str(args.provenance_from)) if args.provenance_from is not None else ())])
         (tmp / "metrics.json").write_text(json.dumps({"provenance": prov, "metrics": metrics}, indent=1) + "\n")
         (tmp / "MODEL.md").write_text(render_card(prov, metrics))
