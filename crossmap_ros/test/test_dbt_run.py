@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
-from train_worlds import make_grid_world
+from train_worlds import add_unlabeled_paths, make_grid_world
 
 from crossmap_ros.cli import main
 from crossmap_ros.model.precision import resolve_precision
@@ -25,7 +25,7 @@ from crossmap_ros.train.dbt import run as dbt_module
 from crossmap_ros.train.dbt.run import DBTRun
 from crossmap_ros.train.dbt.config import DBTConfig, dbt_preset
 from crossmap_ros.train.dbt.data import UNLABELED_PREFIX
-from crossmap_ros.world.r2r import load_r2r, save_r2r
+from crossmap_ros.world.r2r import load_r2r
 
 torch.set_num_threads(1)
 
@@ -33,12 +33,7 @@ torch.set_num_threads(1)
 @pytest.fixture(scope="module")
 def world_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The grid world plus unlabeled augmentation paths (the train paths without instructions)."""
-    root = make_grid_world(tmp_path_factory.mktemp("grid"))
-    train = load_r2r(root / "r2r" / "R2R_train.json")
-    for ep in train:
-        ep.path_id, ep.instructions = f"a{ep.path_id}", []
-    save_r2r(root / "r2r" / "R2R_aug.json", train)
-    return root
+    return add_unlabeled_paths(make_grid_world(tmp_path_factory.mktemp("grid")))
 
 
 def _rows(path: Path) -> list[dict[str, str]]:

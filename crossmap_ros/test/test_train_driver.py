@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import torch
 from safetensors.torch import load_file
-from train_worlds import FEATURE_DIM, make_grid_world
+from train_worlds import FEATURE_DIM, add_unlabeled_paths, make_grid_world
 
 from crossmap_ros.model.checkpoint import save_checkpoint
 from crossmap_ros.train.config import TrainConfig, build_model, model_config, preset
@@ -30,7 +30,6 @@ from crossmap_ros.train.driver import STATE_FILE, Phase
 from crossmap_ros.train.speaker.config import SpeakerRunConfig
 from crossmap_ros.train.speaker.run import SpeakerRun
 from crossmap_ros.train.trainer import RunOptions, Trainer
-from crossmap_ros.world.r2r import load_r2r, save_r2r
 
 torch.set_num_threads(1)
 STOP_AT = 5
@@ -40,12 +39,7 @@ between checkpoints for all three."""
 
 @pytest.fixture(scope="module")
 def world_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = make_grid_world(tmp_path_factory.mktemp("grid"))
-    train = load_r2r(root / "r2r" / "R2R_train.json")
-    for ep in train:
-        ep.path_id, ep.instructions = f"a{ep.path_id}", []
-    save_r2r(root / "r2r" / "R2R_aug.json", train)
-    return root
+    return add_unlabeled_paths(make_grid_world(tmp_path_factory.mktemp("grid")))
 
 
 @pytest.fixture(scope="module")

@@ -95,3 +95,15 @@ def tiny_cmt_on_grid(root: Path, max_steps: int):
     torch.manual_seed(0)
     model = build_model("cmt", model_config("cmt", config, tables.feature_dim)).eval()
     return NavEnv(tables, config.max_steps), data, model
+
+
+def add_unlabeled_paths(root: Path) -> Path:
+    """R2R_aug.json beside the world's files: its train paths without instructions (DBT's
+    augmentation paths for the speaker to label)."""
+    from crossmap_ros.world.r2r import load_r2r, save_r2r
+
+    train = load_r2r(root / "r2r" / "R2R_train.json")
+    for ep in train:
+        ep.path_id, ep.instructions = f"a{ep.path_id}", []
+    save_r2r(root / "r2r" / "R2R_aug.json", train)
+    return root
