@@ -98,3 +98,27 @@ def test_an_old_lexicon_file_without_bigrams_still_loads(tmp_path: Path) -> None
     (tmp_path / "lexicon.json").write_text('{"source": "bad", "words": ["walk"], "phrases": "walk in"}\n')
     with pytest.raises(ValueError, match="'phrases' must be a list of strings"):
         load_lexicon(tmp_path)
+
+
+@needs_wordnet
+def test_the_reading_is_the_same_in_every_process() -> None:
+    """Python hashes strings differently in each process, and NLTK lists related synsets in an
+    order that follows; equal scores must still go the same way (the robot, the card and the
+    tests must read one instruction alike)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    known = [*ROOMS, *VERBS, "galley", "cookhouse", "scullery", "move", "travel", "proceed", "den", "lounge"]
+    probes = ["pantry", "buttery", "larder", "caboose", "depart", "journey", "saunter", "lavatory", "washroom",
+              "study", "parlor", "foyer", "vestibule", "attic", "cellar", "stall", "quit", "hurry"]
+    probes = [p for p in probes if p not in HELD_OUT.replacement_words()]
+    script = ("import json, sys; from crossmap_ros.model.knowledge import Knowledge; "
+              "from crossmap_ros.model.wordnet import open_wordnet; "
+              f"k = Knowledge(open_wordnet()[0], {known!r}, {list(PHRASES)!r}); "
+              f"print(json.dumps([str(k.place(p)) for p in {probes!r}]))")
+    outputs = {json.dumps(json.loads(subprocess.run(
+        [sys.executable, "-c", script], env={**os.environ, "PYTHONHASHSEED": str(seed)},
+        capture_output=True, text=True, check=True).stdout)) for seed in (1, 2, 3, 4)}
+    assert len(outputs) == 1, outputs

@@ -64,7 +64,10 @@ class Knowledge:
         self._wn = wordnet
         self.words = frozenset(w.lower() for w in words)
         self.phrases = frozenset(p.lower() for p in phrases)
-        known = [w for w in self.words if len(w) > 1] + [p for p in self.phrases if self._is_lemma(p)]
+        # In sorted order: equal scores (two known synonyms of one synset, "go" and "move" for
+        # "travel") go to the first word met, so the reading must not depend on set order, which
+        # Python's string hashing changes from process to process.
+        known = sorted(w for w in self.words if len(w) > 1) + sorted(p for p in self.phrases if self._is_lemma(p))
         self._senses_of: dict[Any, list[tuple[str, float]]] = defaultdict(list)
         """synset -> [(known word or phrase, the synset's weight among its senses)]"""
         for k in known:
@@ -121,7 +124,9 @@ class Knowledge:
 
     @staticmethod
     def _neighbourhood(synset: Any) -> dict[Any, int]:
-        """Synsets within two steps (see the module docstring) -> their distance."""
+        """Synsets within two steps (see the module docstring) -> their distance, nearest first and
+        by name within a distance: NLTK lists related synsets in an order that changes from process
+        to process, and the first of two equal scores wins (`_place`)."""
         near = {synset: 0}
         ups = _up(synset)
         for other in (*ups, *synset.hyponyms()):
@@ -129,7 +134,7 @@ class Knowledge:
         for up in ups:
             for other in (*up.hypernyms(), *up.hyponyms()):
                 near.setdefault(other, 2)
-        return near
+        return dict(sorted(near.items(), key=lambda item: (item[1], item[0].name())))
 
     def is_candidate(self, words: tuple[str, ...]) -> bool:
         """Whether a span is one to place: holds an unknown word, or a pair of known words that
