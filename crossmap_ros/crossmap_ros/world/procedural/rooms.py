@@ -43,9 +43,12 @@ def visible_object_categories(world_dir: str | Path, graphs: Mapping[str, Any],
         if graph is None:
             continue
         seen: dict[str, frozenset[str]] = {}
+        floors = {vp["floor"] for vp in record["viewpoints"]}
+        objects_on = {f: [o for o in record["objects"] if o["floor"] == f] for f in floors}
+        walls_on = {f: np.array([[*w["a"], *w["b"]] for w in record["walls"] if w["floor"] == f]).reshape(-1, 4)
+                    for f in floors}
         for vp in record["viewpoints"]:
-            objects = [o for o in record["objects"] if o["floor"] == vp["floor"]]
-            walls = np.array([[*w["a"], *w["b"]] for w in record["walls"] if w["floor"] == vp["floor"]]).reshape(-1, 4)
+            objects, walls = objects_on[vp["floor"]], walls_on[vp["floor"]]
             here = graph.position(vp["image_id"])[:2]
             ends = np.array([o["position"][:2] for o in objects]).reshape(-1, 2)
             near = np.linalg.norm(ends - here, axis=1) <= radius
