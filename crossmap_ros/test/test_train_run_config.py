@@ -56,6 +56,8 @@ def test_run_json_of_today_still_loads() -> None:
     assert DBTConfig.from_dict({**OLD_DBT, "aug_paths_per_epoch": 256}).aug_paths_per_epoch == 256
     assert dbt_preset("small").aug_paths_per_epoch == 0 and dbt_preset("ablation").aug_paths_per_epoch == 128
     assert dbt_preset("small").lam == 36.7 and dbt_preset("ablation").lam == 20.0  # calibrated; the old study's
+    study, ablation = dbt_preset("study"), dbt_preset("ablation")  # issue 25's budget on the ablation loop
+    assert (study.updates, study.batch_size, study.lam, study.aug_paths_per_epoch) == (1750, ablation.batch_size, 36.7, 0)
     assert SpeakerRunConfig.from_dict(OLD_SPEAKER) == SpeakerRunConfig(precision="bf16", select_split="val_mean")
     no_precision = {k: v for k, v in OLD_TRAIN.items() if k != "precision"}
     assert TrainConfig.from_dict(no_precision).precision == "fp32"  # before the field: fp32, as it ran

@@ -1,7 +1,7 @@
 """`crossmap train --phase dbt`: the DBT config (from its flags or run.json) and its dispatch
 (torch imported only to run).
 
-  crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|tiny]
+  crossmap train --phase dbt --world DIR --out DIR [--dbt-config small|ablation|study|tiny]
                  [--variant dbt|type1|type2|bt] [--lam 20] [--frozen-o-a] [--speaker-gt-paths] [--human-fraction F] [--seed N]
                  [--max-minutes M] [--resume]
 

@@ -182,7 +182,12 @@ DBT_PRESETS: dict[str, DBTConfig] = {
                           eval_episodes=100, eval_paths=48, final_episodes=300, final_paths=100,
                           checkpoint_every=50),
     "small": DBTConfig(),
+    "study": DBTConfig(batch_size=24, speaker_batch_size=24, pretrain_updates=1000, epochs=3, epoch_updates=250,
+                       eval_episodes=1000, final_episodes=2310, checkpoint_every=50),
 }
+"""`study`: issue 25's budget, 1,000 + 3 x 250 updates of the `ablation` loop's 24 episodes, where the
+10 % human data has stopped gaining and 100 % still leads it by 0.13-0.15 SR (docs/RESULTS_DBT.md);
+scored on 1,000 instructions a split each epoch and on the full splits at the end."""
 
 
 def dbt_preset(name: str, **overrides: Any) -> DBTConfig:
