@@ -345,49 +345,85 @@ def test_synthetic_share_sets_the_rows_drawn_from_a_large_pool(world_dir: Path, 
             dbt_preset("tiny", synthetic_share=bad)
 
 
-def test_labeling_all_labels_every_unlabeled_path_in_batches(world_dir: Path, tmp_path: Path,
-                                                            monkeypatch: pytest.MonkeyPatch,
-                                                            capsys: pytest.CaptureFixture) -> None:
-    """aug_paths_per_epoch 0: each open epoch labels all 42 unlabeled paths (R2R_aug's 24 and the
-    18 train paths a 0.25 subset leaves), DECODE_BATCH at a time, with a progress bar; BT-only
-    labels them all once."""
-    monkeypatch.setattr(dbt_module, "DECODE_BATCH", 16)
-    chunks: list[int] = []
+def _spy_decodes(monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
+    """The path ids of each decoding call the DBT loop makes."""
+    calls: list[list[str]] = []
     real_describe = dbt_module.describe_items
 
     def describe_spy(speaker, features, tokenizer, tables, data, rows, *args, **kwargs):
-        chunks.append(len(rows))
+        calls.append([str(data.items[r].episode.path_id) for r in rows])
         return real_describe(speaker, features, tokenizer, tables, data, rows, *args, **kwargs)
 
     monkeypatch.setattr(dbt_module, "describe_items", describe_spy)
-    run = DBTRun(dbt_preset("tiny", lam=0.0, aug_paths_per_epoch=0, human_fraction=0.25), world_dir, tmp_path / "r")
-    unlabeled = len(run.aug_episodes)
-    assert unlabeled == 42
+    return calls
+
+
+def test_labeling_streams_through_every_unlabeled_path_as_the_batches_take_them(
+        world_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    """aug_paths_per_epoch 0: an open epoch labels what its batches take (5 synthetic rows x 3
+    updates = 15, less the 6 GT pairs = 9), the next paths of one stream through the 42
+    unlabeled paths (R2R_aug's 24 and the 18 train paths a 0.25 subset leaves), DECODE_BATCH at a
+    time with a progress bar: no path twice before all 42 are labeled, and each pair trains once."""
+    monkeypatch.setattr(dbt_module, "DECODE_BATCH", 4)
+    calls = _spy_decodes(monkeypatch)
+    trained: list[int] = []
+    real_loss = dbt_module.finetune_loss
+
+    def loss_spy(model, env, data, rows, *args, **kwargs):
+        trained.extend(int(r) for r in rows)
+        return real_loss(model, env, data, rows, *args, **kwargs)
+
+    monkeypatch.setattr(dbt_module, "finetune_loss", loss_spy)
+    run = DBTRun(dbt_preset("tiny", lam=0.0, aug_paths_per_epoch=0, human_fraction=0.25, synthetic_share=0.84,
+                           epochs=5), world_dir, tmp_path / "r")
+    c = run.config
+    assert len(run.aug_episodes) == 42 and c.synthetic_capacity == 15
     run.run()
     epochs = _rows(tmp_path / "r" / "epochs.csv")
-    assert [int(r["aug_labeled"]) for r in epochs[1:]] == [unlabeled] * run.config.epochs
-    assert sorted({p["path_id"] for p in run.state.aug_pool}) == sorted(f"aug{ep.path_id}" for ep in run.aug_episodes)
-    gt = run.config.gt_paths_per_epoch
-    assert chunks == [gt, 16, 16, 10] * run.config.epochs  # DBT (2)'s 6 GT paths, then the 42 in 3 decodes
+    assert [int(r["aug_labeled"]) for r in epochs[1:]] == [9] * c.epochs
+    assert [len(ids) for ids in calls] == [4, 2, 4, 4, 1] * c.epochs  # DBT (2)'s 6 GT paths, then 9 in 3 decodes
+    aug_ids = [str(ep.path_id) for ep in run.aug_episodes]
+    labeled = [i for ids in calls for i in ids if i in set(aug_ids)]
+    assert len(labeled) == 45 and sorted(labeled[:42]) == sorted(aug_ids)
+    assert run.state.aug_paths_used == 45
+    for epoch in range(c.epochs):  # the epoch's 15 pairs, each once
+        assert sorted(trained[epoch * 15:(epoch + 1) * 15]) == list(range(15))
     assert "label aug" in capsys.readouterr().err
+
+
+def test_labeling_the_whole_set_or_a_fresh_sample_each_epoch(world_dir: Path, tmp_path: Path) -> None:
+    """A count of at least the set's size labels all 42 each epoch; `sample` with 0 is the loop
+    before the stream (the whole set each epoch); BT-only labels what all its epochs take, once."""
+    for name, config in (("all", {"aug_paths_per_epoch": 1000}), ("sample", {"aug_paths_per_epoch": 0, "aug_draw": "sample"})):
+        run = DBTRun(dbt_preset("tiny", lam=0.0, human_fraction=0.25, **config), world_dir,
+                     tmp_path / name, progress=False)
+        run.run()
+        assert [int(r["aug_labeled"]) for r in _rows(tmp_path / name / "epochs.csv")[1:]] == [42] * run.config.epochs
+        assert sorted(p["path_id"] for p in run.state.aug_pool) == sorted(f"aug{ep.path_id}" for ep in run.aug_episodes)
     bt = DBTRun(dbt_preset("tiny", variant="bt", aug_paths_per_epoch=0, human_fraction=0.25), world_dir,
                 tmp_path / "bt", progress=False)
     bt.run()
-    assert [int(r["aug_labeled"]) for r in _rows(tmp_path / "bt" / "epochs.csv")[1:]] == [unlabeled] * 2
+    taken = bt.config.synthetic_capacity * bt.config.epochs
+    assert [int(r["aug_labeled"]) for r in _rows(tmp_path / "bt" / "epochs.csv")[1:]] == [taken] * 2
+    assert len({p["path_id"] for p in bt.state.aug_pool}) == taken
     with pytest.raises(ValueError, match="aug_paths_per_epoch"):
         dbt_preset("tiny", aug_paths_per_epoch=-1)
+    with pytest.raises(ValueError, match="aug_draw"):
+        dbt_preset("tiny", aug_draw="all")
 
 
 def test_synthetic_instructions_are_decoded_as_the_shipped_speaker_decodes(lam0: DBTRun,
                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
     """The CMS labels paths with the speaker node's decoding (PathDescriber: beam 3, 4-gram
-    blocking, length penalty 1): the same call of the one decoder and the same text, path for path."""
+    blocking, length penalty 1) under the run's precision: the same call of the one decoder and,
+    under the same autocast, the same text, path for path."""
     calls: list[tuple] = []
     real_generate = CrossMapSpeaker.generate
 
     def spy(self, o_a, path_mask, tokenizer, beam_size=1, max_len=None, length_penalty=1.0, no_repeat_ngram=0,
             stop=None):
-        calls.append((beam_size, max_len, length_penalty, no_repeat_ngram))
+        bf16 = torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
+        calls.append((beam_size, max_len, length_penalty, no_repeat_ngram, "bf16" if bf16 else "fp32"))
         return real_generate(self, o_a, path_mask, tokenizer, beam_size, max_len, length_penalty, no_repeat_ngram,
                              stop)
 
@@ -397,8 +433,9 @@ def test_synthetic_instructions_are_decoded_as_the_shipped_speaker_decodes(lam0:
     ours = set(calls)
     calls.clear()
     describer = PathDescriber(lam0.speaker, lam0.cmt)
-    assert describer.describe_episodes(lam0.world, episodes) == labels
-    assert ours == set(calls) == {(3, None, 1.0, 4)}
+    with lam0.autocast():
+        assert describer.describe_episodes(lam0.world, episodes) == labels
+    assert ours == set(calls) == {(3, None, 1.0, 4, lam0.precision.used)}
 
 
 def test_teacher_mix_one_makes_every_finetuning_rollout_reach_the_goal(world_dir: Path, tmp_path: Path) -> None:

@@ -44,16 +44,17 @@ def test_run_json_of_today_still_loads() -> None:
     # weight_decay absent: the default 0; the recipe fields of issue 12 absent: the recipe it started with;
     # no precision field: the DBT loop of then ran fp32
     # no synthetic_* fields (issue 25): half the batch at most, greedy decodes without n-gram blocking;
-    # no speaker_gt_paths: the CMS learned from its own successes alone
+    # no speaker_gt_paths: the CMS learned from its own successes alone; no aug_draw: a fresh sample each epoch
     assert DBTConfig.from_dict(OLD_DBT) == dbt_preset("tiny", mutual=False, speaker_rollouts="dagger",
                                                       speaker_min_ndtw=0.0, precision="fp32", synthetic_share=0.5,
                                                       synthetic_beam=1, synthetic_no_repeat_ngram=0,
-                                                      speaker_gt_paths=False)
+                                                      speaker_gt_paths=False, aug_draw="sample")
     new = dbt_preset("tiny")
     assert new.mutual and new.speaker_rollouts == "own" and new.speaker_gt_paths  # new runs: the fixes
     assert (dbt_preset("tiny").synthetic_beam, dbt_preset("tiny").synthetic_no_repeat_ngram) == (3, 4)
-    # a recorded sample size is kept: only a new `small` run labels every augmentation path (0)
+    # a recorded sample size is kept; only new runs stream through the set, as many as the batches take (0)
     assert DBTConfig.from_dict({**OLD_DBT, "aug_paths_per_epoch": 256}).aug_paths_per_epoch == 256
+    assert dbt_preset("tiny").aug_draw == "stream"
     assert dbt_preset("small").aug_paths_per_epoch == 0 and dbt_preset("ablation").aug_paths_per_epoch == 128
     assert dbt_preset("small").lam == 36.7 and dbt_preset("ablation").lam == 20.0  # calibrated; the old study's
     study, ablation = dbt_preset("study"), dbt_preset("ablation")  # issue 25's budget on the ablation loop

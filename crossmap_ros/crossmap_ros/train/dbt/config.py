@@ -17,6 +17,7 @@ from crossmap_ros.train.speaker.config import SPEAKER_SIZES
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
 SPEAKER_ROLLOUTS = ("own", "dagger")
+AUG_DRAWS = ("stream", "sample")
 
 
 @dataclass
@@ -28,11 +29,12 @@ class DBTConfig(RunConfig):
 
     BEFORE_FIELD = {"mutual": False, "speaker_rollouts": "dagger", "speaker_min_ndtw": 0.0, "precision": "fp32",
                     "synthetic_share": 0.5, "synthetic_beam": 1, "synthetic_no_repeat_ngram": 0,
-                    "speaker_gt_paths": False}
+                    "speaker_gt_paths": False, "aug_draw": "sample"}
     """A run started before issue 12's fixes resumes frozen, on DAgger rollouts, goal-only; one
     started before the loop had a precision resumes in fp32, as it ran; one started before issue
     25 keeps half the batch as the synthetic cap and greedy decodes without n-gram blocking; one
-    started before `speaker_gt_paths` trains its CMS on its own successes alone."""
+    started before `speaker_gt_paths` trains its CMS on its own successes alone; one started
+    before `aug_draw` samples its augmentation paths afresh each epoch."""
 
     variant: str = field(default="dbt", metadata={"choices": VARIANTS})
     """dbt (full CMT), type1 (no DBT, no path masking), type2 (no DBT), bt (BT-only: separate speaker, one augmentation)."""
@@ -85,10 +87,19 @@ class DBTConfig(RunConfig):
     gt_paths_per_epoch: int = 128
     """DBT (2): ground-truth train paths the CMS describes at the start of each epoch."""
     aug_paths_per_epoch: int = 0
-    """DBT (3): augmentation paths the CMS labels at the start of each epoch once its gate is open,
-    a seeded sample; 0: every unlabeled path of the augmentation set (R2R_aug plus the train paths
-    a human_fraction < 1 leaves unlabeled), as the paper labels the whole set. BT-only labels
-    epochs x this once (0: all). The `ablation` and `tiny` presets keep samples (128, 6)."""
+    """DBT (3): augmentation paths (R2R_aug plus the train paths a human_fraction < 1 leaves
+    unlabeled) the CMS labels at the start of each epoch once its gate is open; BT-only labels
+    epochs x this once. 0: as many as the epoch's batches take (`synthetic_capacity`), so every
+    label trains the CMT once; a count of at least the set's size labels all of it each epoch.
+    The `ablation` and `tiny` presets keep their samples (128, 6)."""
+    aug_draw: str = field(default="stream", metadata={"choices": AUG_DRAWS})
+    """Which augmentation paths a labeling takes. stream: the next ones of one seeded permutation
+    of the whole set (a cursor, `DBTState.aug_paths_used`), so every unlabeled path is labeled
+    once before any twice, and each epoch's synthetic rows are drawn from one permutation of its
+    pool, so each pair trains once; at this loop's budget that is what labeling the whole set
+    and sampling the rows the CMT takes would give, at the cost of the rows alone. sample: a
+    fresh seeded sample each epoch (0: the whole set), pairs drawn about once an epoch (the loop
+    before the field)."""
     synthetic_share: float = field(default=0.5, metadata={"parse": "share"})
     """The most of each fine-tuning batch the synthetic pairs (DBT (2)+(3), BT-only's labels) may
     take: floor(synthetic_share x batch_size) rows, the rest human; fewer while the epoch's pool
@@ -134,6 +145,8 @@ class DBTConfig(RunConfig):
             raise ValueError("need epochs >= 0, epoch_updates > 0, pretrain_updates >= 0")
         if not 0.0 <= self.finetune_teacher_mix <= 1.0 or self.finetune_teacher_weight < 0:
             raise ValueError("need 0 <= finetune_teacher_mix <= 1 and finetune_teacher_weight >= 0")
+        if self.aug_draw not in AUG_DRAWS:
+            raise ValueError(f"unknown aug_draw {self.aug_draw!r}; choose from {AUG_DRAWS}")
         if self.speaker_rollouts not in SPEAKER_ROLLOUTS:
             raise ValueError(f"unknown speaker_rollouts {self.speaker_rollouts!r}; "
                              f"choose from {SPEAKER_ROLLOUTS}")
@@ -164,6 +177,11 @@ class DBTConfig(RunConfig):
     def synthetic_rows_max(self) -> int:
         """Rows of a fine-tuning batch the synthetic pairs may take (`synthetic_share`)."""
         return math.floor(self.synthetic_share * self.batch_size + 1e-9)
+
+    @property
+    def synthetic_capacity(self) -> int:
+        """Synthetic rows one fine-tuning epoch takes at most (`synthetic_rows_max` an update)."""
+        return self.synthetic_rows_max * self.epoch_updates
 
     def epoch_of(self, update: int) -> int:
         """0 during pre-training, then 1..epochs."""
