@@ -1,13 +1,13 @@
 """The DBT ablations of the paper's Tables 2-3 (type1, type2, BT-only, full DBT) x seeds x human-data
-fractions (issue 12's low-resource study) x lambda (dbt only), resumably.
+fractions (issue 12's low-resource study) x lambda (dbt only) x synthetic share, resumably.
 
   .venv/bin/python bench/run_ablations.py run [--seeds 0 1 2] [--fractions 0.1 0.25 1.0] [--lams 0 20 40]
-                                              [--deadline 15:50]     # background: nohup
+                                              [--shares 0.5 0.75] [--deadline 15:50]   # background: nohup
   .venv/bin/python bench/run_ablations.py aggregate [--speaker-runs DIR ...]   # -> docs/RESULTS_DBT.md + PNG
 
 `run` launches one `crossmap train --phase dbt --resume` per run into
-artifacts/ablations/<variant>_f<fraction>[_lam<lambda>]_s<seed>/ (the lambda suffix only where it is
-not the preset's; log in run.log there, the command and the git commit of each launch in
+artifacts/ablations/<variant>_f<fraction>[_lam<lambda>][_share<share>]_s<seed>/ (a suffix only where it
+is not the preset's; log in run.log there, the command and the git commit of each launch in
 command.txt), never while two training processes (anyone's `crossmap train`) are running on the
 machine, and skips finished runs, so running it again continues where it stopped. With --deadline
 (UTC HH:MM) a run gets only the minutes left (it checkpoints and stops; rerun later to finish it).
@@ -37,7 +37,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from crossmap_ros.train.dbt.config import DBT_PRESETS
+from crossmap_ros.train.dbt.config import DBT_PRESETS, DBTConfig
 
 REPO = Path(__file__).resolve().parents[1]
 VARIANTS = ("type1", "type2", "bt", "dbt")
@@ -52,6 +52,8 @@ DBT_RECIPES = {"dbt": (True, False), FROZEN: (False, False), GT_PATHS: (True, Tr
 """Each DBT variant's (mutual o_a, CMS also on reference paths). `dbt` is the paper's text, whatever
 `crossmap train`'s defaults are: its commands name both switches, so they train what they say."""
 ALL_VARIANTS = (*VARIANTS, *(v for v in DBT_RECIPES if v != "dbt"))
+SYNTHETIC = ("bt", *DBT_RECIPES)
+"""The variants whose CMT trains on synthetic pairs: only they have a synthetic share."""
 NAMES = {"type1": "CMT-type1 (no DBT, no path masking)", "type2": "CMT-type2 (no DBT)",
          "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)",
          FROZEN: "DBT, o_a frozen (no mutual training)", GT_PATHS: "DBT, CMS also on reference paths",
@@ -93,24 +95,36 @@ class RunKey:
     variant: str
     lam: float
     seed: int
+    share: float = 0.5
+    """`--synthetic-share` (the preset's for type1 and type2, which train on no synthetic pair)."""
 
-    def name(self, default_lam: float) -> str:
+    def name(self, default_lam: float, default_share: float | None = None) -> str:
         lam = "" if self.lam == default_lam else f"_lam{self.lam:g}"
-        return f"{self.variant}_f{self.fraction:g}{lam}_s{self.seed}"
+        share = "" if default_share is None or self.share == default_share else f"_share{self.share:g}"
+        return f"{self.variant}_f{self.fraction:g}{lam}{share}_s{self.seed}"
 
 
 def sweep(args: argparse.Namespace) -> list[RunKey]:
     """Seeds outer, then fractions, variants, lambdas: a partial sweep still compares every
-    variant on some seeds. Lambdas other than the preset's run for dbt only, at --lam-fractions."""
-    default = DBT_PRESETS[args.config].lam
+    variant on some seeds. Lambdas other than the preset's run for dbt only, at --lam-fractions;
+    the --shares for the variants that train on synthetic pairs."""
+    preset = DBT_PRESETS[args.config]
+    default, shares = preset.lam, args.shares or [preset.synthetic_share]
     lam_fractions = args.fractions if args.lam_fractions is None else args.lam_fractions
     keys = []
     for seed in args.seeds:
         for fraction in args.fractions:
-            keys += [RunKey(fraction, v, default, seed) for v in args.variants]
+            keys += [RunKey(fraction, v, default, seed, share) for v in args.variants
+                     for share in (shares if v in SYNTHETIC else [preset.synthetic_share])]
             if "dbt" in args.variants and fraction in lam_fractions:
-                keys += [RunKey(fraction, "dbt", lam, seed) for lam in args.lams if lam != default]
+                keys += [RunKey(fraction, "dbt", lam, seed, preset.synthetic_share) for lam in args.lams
+                         if lam != default]
     return keys
+
+
+def run_name(key: RunKey, config: str) -> str:
+    """The run folder of `key` in a sweep of preset `config`."""
+    return key.name(DBT_PRESETS[config].lam, DBT_PRESETS[config].synthetic_share)
 
 
 def training_processes() -> int:
@@ -150,11 +164,13 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     variant = "dbt" if key.variant in DBT_RECIPES else key.variant
     cmd = [crossmap, "train", "--phase", "dbt", "--dbt-config", args.config, "--variant", variant,
            "--seed", str(key.seed), "--world", str(args.world),
-           "--out", str(out or args.out / key.name(DBT_PRESETS[args.config].lam)), "--resume", "--no-progress"]
+           "--out", str(out or args.out / run_name(key, args.config)), "--resume", "--no-progress"]
     if key.fraction != 1.0:
         cmd += ["--human-fraction", f"{key.fraction:g}"]
     if key.lam != DBT_PRESETS[args.config].lam:
         cmd += ["--lam", f"{key.lam:g}"]
+    if key.share != DBT_PRESETS[args.config].synthetic_share:
+        cmd += ["--synthetic-share", f"{key.share:g}"]
     if key.variant in DBT_RECIPES:
         mutual, gt_paths = DBT_RECIPES[key.variant]
         cmd += ([] if mutual else ["--frozen-o-a"]) + ["--speaker-gt-paths" if gt_paths else "--no-speaker-gt-paths"]
@@ -187,13 +203,12 @@ def launch(key: RunKey, args: argparse.Namespace, minutes: float | None) -> subp
 
 
 def run_all(args: argparse.Namespace) -> int:
-    default = DBT_PRESETS[args.config].lam
-    todo = [k for k in sweep(args) if not (args.out / k.name(default) / "results.json").is_file()]
+    todo = [k for k in sweep(args) if not (args.out / run_name(k, args.config) / "results.json").is_file()]
     running: dict[RunKey, subprocess.Popen] = {}
     while todo or running:
         for key, proc in list(running.items()):
             if proc.poll() is not None:
-                print(f"{time.strftime('%H:%M:%S')} {key.name(default)} exited {proc.returncode}", flush=True)
+                print(f"{time.strftime('%H:%M:%S')} {run_name(key, args.config)} exited {proc.returncode}", flush=True)
                 del running[key]
         left = _minutes_left(args.deadline)
         if left is not None and left < args.min_minutes:
@@ -201,7 +216,7 @@ def run_all(args: argparse.Namespace) -> int:
         while todo and len(running) < args.parallel and training_processes() < MAX_TRAINING:
             key = todo.pop(0)
             running[key] = launch(key, args, None if left is None else left - 3.0)
-            print(f"{time.strftime('%H:%M:%S')} started {key.name(default)}", flush=True)
+            print(f"{time.strftime('%H:%M:%S')} started {run_name(key, args.config)}", flush=True)
             time.sleep(2)
         time.sleep(10)
     aggregate(args)
@@ -274,8 +289,11 @@ def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
     for path in sorted(args.records.glob("*_s*/results.json")):
         result = json.loads(path.read_text())
         config = json.loads((path.parent / "run.json").read_text())["dbt_config"]
-        key = RunKey(float(config.get("human_fraction", 1.0)), _variant_of(result, config),
-                     float(config["lam"]), int(result["seed"]))
+        variant = _variant_of(result, config)
+        share = (float(config.get("synthetic_share", DBTConfig.BEFORE_FIELD["synthetic_share"])) if variant in SYNTHETIC
+                 else DBT_PRESETS[args.config].synthetic_share)
+        key = RunKey(float(config.get("human_fraction", 1.0)), variant, float(config["lam"]), int(result["seed"]),
+                     share)
         command = (_command_of(path.parent) if (path.parent / "command.txt").is_file()
                    else shlex.join(_shown(t) for t in train_command(key, args, path.parent)))
         with (path.parent / "epochs.csv").open() as f:
@@ -404,6 +422,25 @@ def _lambda_table(runs: list[Run]) -> list[str]:
         lines.append(f"| {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | {_stat(passed, 1.0, 0)} | "
                      f"{rate} | {_stat([total(r, 'aug_labeled') for r in rows], 1.0, 0)} | "
                      f"{_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | {_stat([r.sr() for r in rows], 1.0, 3)} | "
+                     f"{_seed_pattern(rows)} |")
+    return lines
+
+
+def _share_table(runs: list[Run]) -> list[str]:
+    """The synthetic share (`--synthetic-share`) of the variants that train on synthetic pairs:
+    what chooses it (val_seen) beside what it gives, and what labeling cost."""
+    lines = ["| variant | fraction | share | seeds | aug paths labeled per run | duplicate share of the labels | "
+             "val_seen SR | val_unseen SR | minutes | command |", "|" + "---|" * 10]
+    for variant, fraction, share in sorted({(r.key.variant, r.key.fraction, r.key.share) for r in runs
+                                            if r.key.variant in SYNTHETIC}):
+        rows = _select(runs, variant=variant, fraction=fraction, share=share)
+        labeled = [sum(int(e["aug_labeled"] or 0) for e in r.epochs[1:]) for r in rows]
+        rates = [d["duplicate_rate"] for r in rows
+                 for d in r.result.get("synthetic_instructions", {}).get("labelings", [])]
+        duplicates = f"{statistics.fmean(rates):.3f}" if rates else "-"
+        lines.append(f"| {NAMES[variant]} | {fraction:g} | {share:g} | {len(rows)} | {_stat(labeled, 1.0, 0)} | "
+                     f"{duplicates} | {_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | "
+                     f"{_stat([r.sr() for r in rows], 1.0, 3)} | {_stat([r.minutes for r in rows], 1.0, 1)} | "
                      f"{_seed_pattern(rows)} |")
     return lines
 
@@ -540,7 +577,9 @@ def how_to(runs: list[Run]) -> list[str]:
 
 def aggregate(args: argparse.Namespace) -> int:
     archive(args)
-    runs, superseded = load_runs(args)
+    every_share, superseded = load_runs(args)
+    share = DBT_PRESETS[args.config].synthetic_share
+    runs = [r for r in every_share if r.key.share == share]  # the tables' rows: the preset's share
     default = DBT_PRESETS[args.config].lam
     first = next((r for r in runs if r.key.lam == default), runs[0] if runs else None)
     config = json.loads((first.folder / "run.json").read_text()) if first else {}
@@ -580,7 +619,7 @@ def aggregate(args: argparse.Namespace) -> int:
         size = (f" ({human['kept_instructions']} of {human['train_instructions']} human instructions, "
                 f"{human['kept_paths']} paths)" if human else "")
         doc += [f"## Navigation (Table 2), human fraction {fraction:g}{size}", "", *_nav_table(at, default), "",
-                "val_unseen SR per seed (the same 300 instructions for every run):", "", *_seed_table(at, default), "",
+                f"val_unseen SR per seed (the same {dbt_cfg.get('final_episodes')} instructions at most for every run):", "", *_seed_table(at, default), "",
                 "Paper orderings, measured:", "", *_ordering(at, default), "",
                 f"## Speaker (Table 3), human fraction {fraction:g}: CMS vs a separately trained speaker", "",
                 "BLEU-4 and ROUGE-L x 100, CIDEr as pycocoevalcap (0..10), SPICE-approx on 0..100.", "",
@@ -596,6 +635,10 @@ def aggregate(args: argparse.Namespace) -> int:
                 "SPICE-approx >= lambda (those train the CMT), and the SR each lambda gives.", "",
                 *_lambda_table(runs), "",
                 "## DBT per epoch (epoch 0 = end of mutual pre-training)", "", *_epoch_table(runs), ""]
+    if {r.key.share for r in every_share if r.key.variant in SYNTHETIC} - {share}:
+        doc += ["## The synthetic share", "",
+                f"The tables above are at the preset's share ({share:g} of each fine-tuning batch at most); the "
+                "synthetic variants at every share run:", "", *_share_table(every_share), ""]
     if args.speaker_runs:
         paths = json.loads((args.speaker_runs[0] / "run.json").read_text())["speaker_config"]["final_paths"]
         doc += [
@@ -633,6 +676,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="shares of the human train instructions (0 < F <= 1; --human-fraction)")
     parser.add_argument("--lams", type=float, nargs="+", default=[],
                         help="lambdas for the dbt variant besides the preset's (e.g. 0 20 40)")
+    parser.add_argument("--shares", type=float, nargs="+", default=[],
+                        help="synthetic shares (--synthetic-share) for the variants that train on synthetic pairs "
+                             "(default: the preset's); a run at another share than the preset's is named _share<S>")
     parser.add_argument("--lam-fractions", type=float, nargs="+",
                         help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,

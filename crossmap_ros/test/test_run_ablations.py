@@ -29,7 +29,7 @@ def _sr(variant: str, fraction: float, lam: float, seed: int) -> float:
 
 
 def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, lam: float = 20.0,
-               passed: int = 5) -> None:
+               passed: int = 5, share: float | None = None) -> None:
     """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
     folder.mkdir(parents=True)
     config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24,
@@ -37,6 +37,8 @@ def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, la
               "speaker_gt_paths": ablations.DBT_RECIPES.get(variant, (True, False))[1]}
     if fraction is not None:
         config["human_fraction"] = fraction
+    if share is not None:
+        config["synthetic_share"] = share
     (folder / "run.json").write_text(json.dumps({"dbt_config": config, "cmt_config": {"hidden": 128}}))
     sr = _sr(variant, fraction or 1.0, lam, seed)
     nav = {s: {"SR": sr, "SPL": sr / 2, "NE": 7.0, "OSR": 0.5} for s in ablations.SPLITS}
@@ -246,3 +248,28 @@ def test_commits_that_share_the_package_code_are_one_recipe(tmp_path: Path) -> N
         assert ablations.package_tree([first, first + "+dirty"]) is None
         for folder in (tmp_path / "ablations", tmp_path / "records"):
             ablations.shutil.rmtree(folder)
+
+
+def test_shares_name_command_and_tabulate_only_the_synthetic_variants(tmp_path: Path) -> None:
+    """--shares runs BT-only and DBT at each share (type1/type2 once: they train on no synthetic
+    pair); a share other than the preset's is named and passed, and only the preset's share makes
+    the main tables, the others the share table."""
+    args = _args(tmp_path, "--seeds", "0", "--fractions", "0.1", "--shares", "0.5", "0.75")
+    keys = ablations.sweep(args)
+    names = [ablations.run_name(k, args.config) for k in keys]
+    assert names == ["type1_f0.1_s0", "type2_f0.1_s0", "bt_f0.1_s0", "bt_f0.1_share0.75_s0", "dbt_f0.1_s0",
+                     "dbt_f0.1_share0.75_s0"]
+    cmd = ablations.train_command(keys[-1], args)
+    assert cmd[cmd.index("--synthetic-share") + 1] == "0.75"
+    assert "--synthetic-share" not in ablations.train_command(keys[-2], args)
+    for key, name in zip(keys, names):
+        cmd = ablations.train_command(key, args)
+        _write_run(tmp_path / "ablations" / name, key.variant, key.seed, key.fraction, share=key.share)
+        ablations.record_launch(tmp_path / "ablations" / name, cmd)
+    ablations.aggregate(args)
+    doc = (tmp_path / "docs" / "RESULTS_DBT.md").read_text()
+    main, shares = doc.split("## The synthetic share")
+    assert "--synthetic-share" not in main and main.count("| full CMT (DBT) | 1 |") == 1
+    rows = [line for line in shares.splitlines() if line.startswith("| full CMT") or line.startswith("| BT-only")]
+    assert [row.split(" | ")[2] for row in rows] == ["0.5", "0.75", "0.5", "0.75"]
+    assert all("--synthetic-share 0.75" in row for row in rows if row.split(" | ")[2] == "0.75")
