@@ -80,9 +80,18 @@ PRE_FIX_NOTE = (
     "> positions two targets, forced one mask per episode and stayed on in fine-tuning. Only type1's\n"
     "> recipe (no masking, no synthetic pairs) is unchanged; type2, BT-only and full DBT rows are not\n"
     "> results of the current code. Rerun `bench/run_ablations.py` to replace them.")
-STUDY = ("--config", "ablation", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "1.0",
-         "--lams", "0", "20", "40")
-"""Issue 12's study: the four variants at three human fractions (item 2), dbt at three lambdas (item 4)."""
+STUDY_RECORDS = ("--out", "artifacts/study", "--records", "docs/dbt_study_runs", "--doc", "docs/RESULTS_DBT_STUDY.md")
+STUDIES = {
+    "ablation": [("--config", "ablation", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "1.0",
+                  "--lams", "0", "20", "40")],
+    "study": [("--config", "study", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "--variants", "type1",
+               "type2", "bt", GT_PATHS, FROZEN_GT_PATHS, *STUDY_RECORDS),
+              ("--config", "study", "--seeds", "0", "--fractions", "1.0", "--variants", "type1", "type2",
+               *STUDY_RECORDS)],
+}
+"""The sweeps of each preset's study. ablation: issue 12's, the four variants at three human
+fractions (item 2), dbt at three lambdas (item 4). study: issue 25's, the paper's ablations with
+the CMS on reference paths (the default, measured better) at 10 % and 25 %, and the 100 % ceiling."""
 COMMIT_LINE = "# commit "
 """command.txt lines that record the code of a launch (not part of the command)."""
 
@@ -549,29 +558,37 @@ def _listed(values: list[float]) -> str:
     return " ".join(f"{v:g}" for v in values)
 
 
-def how_to(runs: list[Run]) -> list[str]:
-    """The one command of issue 12's whole study and its CPU time, estimated from the runs measured."""
-    study = parse_args(["run", *STUDY])
-    plan = sweep(study)
-    per_variant = {v: statistics.fmean(r.minutes for r in rs) for v in VARIANTS if (rs := _select(runs, variant=v))}
+def how_to(runs: list[Run], config: str) -> list[str]:
+    """The commands of the preset's whole study (`STUDIES`) and its CPU time, estimated from the
+    runs measured; nothing for a preset without one."""
+    if config not in STUDIES:
+        return []
+    studies = [parse_args(["run", *argv]) for argv in STUDIES[config]]
+    plan = [key for study in studies for key in sweep(study)]
+    per_variant = {v: statistics.fmean(r.minutes for r in rs) for v in ALL_VARIANTS
+                   if (rs := _select(runs, variant=v))}
     known = [per_variant[k.variant] for k in plan if k.variant in per_variant]
-    lines = ["## How to run the study", "",
-             "```",
-             f"nohup .venv/bin/python bench/run_ablations.py run {' '.join(STUDY)} --deadline HH:MM > ablations.log &",
-             ".venv/bin/python bench/run_ablations.py aggregate   # after the last run; rerun `run` to continue",
-             "```", ""]
+    lines = ["## How to run the study", "", "```",
+             *(f"nohup .venv/bin/python bench/run_ablations.py run {' '.join(argv)} --deadline HH:MM > ablations.log &"
+               for argv in STUDIES[config]),
+             f".venv/bin/python bench/run_ablations.py aggregate {' '.join(STUDIES[config][0][:2])}"
+             f"{' ' + ' '.join(STUDY_RECORDS) if config == 'study' else ''}   # after the last run; rerun `run` "
+             "to continue", "```", ""]
+    sizes = "; ".join(
+        f"{len(study.variants)} variants x {len(study.fractions)} fractions x {len(study.seeds)} seeds"
+        + (f", plus dbt at lambda {_listed([x for x in study.lams if x != DBT_PRESETS[config].lam])}"
+           if study.lams else "") for study in studies)
     if known:
         total = sum(known)
+        parallel = studies[0].parallel
         lines.append(
-            f"{len(plan)} runs (4 variants x {len(study.fractions)} fractions x {len(study.seeds)} seeds, plus dbt at "
-            f"lambda {_listed([x for x in study.lams if x != DBT_PRESETS[study.config].lam])} at every fraction). "
-            "CPU time estimated from the training minutes per run in the tables (results.json's train_seconds + "
-            "speaker_seconds, mean per variant, one core per run; every fraction has the same update budget, so "
-            f"a run costs about the same at any fraction): about {total / 60:.1f} CPU-hours of training"
+            f"{len(plan)} runs ({sizes}). CPU time estimated from the training minutes per run in the tables "
+            "(results.json's train_seconds + speaker_seconds, mean per variant, one core per run; every fraction "
+            "has the same update budget, so a run costs about the same at any fraction): about "
+            f"{total / 60:.1f} CPU-hours of training"
             + (f" for the {len(known)} runs of measured variants" if len(known) < len(plan) else "")
-            + f", {total / 60 / max(1, study.parallel):.1f} h wall at --parallel {study.parallel}, plus evaluation "
-            "(per epoch and final, not in train_seconds). `--lam-fractions 0.1` trims the lambda runs to the "
-            "low-resource regime.")
+            + f", {total / 60 / max(1, parallel):.1f} h wall at --parallel {parallel}, plus evaluation "
+            "(per epoch and final, not in train_seconds).")
     return lines
 
 
@@ -596,7 +613,7 @@ def aggregate(args: argparse.Namespace) -> int:
         "Each table row names the command that reproduces it (from the run folders' command.txt; "
         "`$S` runs over the row's seeds).",
         "",
-        *how_to(runs),
+        *how_to(runs, args.config),
         "",
         "Same budget for every variant and fraction: "
         f"{dbt_cfg.get('pretrain_updates')} pre-training + {dbt_cfg.get('epochs')} x "

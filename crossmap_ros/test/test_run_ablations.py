@@ -273,3 +273,14 @@ def test_shares_name_command_and_tabulate_only_the_synthetic_variants(tmp_path: 
     rows = [line for line in shares.splitlines() if line.startswith("| full CMT") or line.startswith("| BT-only")]
     assert [row.split(" | ")[2] for row in rows] == ["0.5", "0.75", "0.5", "0.75"]
     assert all("--synthetic-share 0.75" in row for row in rows if row.split(" | ")[2] == "0.75")
+
+
+def test_each_preset_names_its_own_study() -> None:
+    """The `study` preset's how-to runs issue 25's sweeps (10 % and 25 %, then the 100 % ceiling);
+    a preset without a study writes none."""
+    lines = ablations.how_to([], "study")
+    commands = [line for line in lines if line.startswith("nohup ")]
+    assert len(commands) == 2 and all("--config study" in c and "--records docs/dbt_study_runs" in c for c in commands)
+    assert "--fractions 0.1 0.25" in commands[0] and "dbt_gt dbt_gt_frozen" in commands[0]
+    assert "--fractions 1.0 --variants type1 type2" in commands[1]
+    assert ablations.how_to([], "tiny") == []
