@@ -370,8 +370,9 @@ class DBTRun(Phase):
     def _decode(self, data: InstructionDataset, rows: np.ndarray, desc: str) -> list[str]:
         """Synthetic instructions for the reference paths of `rows` of `data`, decoded as the
         config says (`synthetic_beam`, `synthetic_no_repeat_ngram`), DECODE_BATCH paths a call,
-        under the run's autocast: bf16 decoded beam-3 paths 1.7-2.2x faster than fp32 on an AMD
-        EPYC Zen 5 (avx512_bf16), and `auto` keeps fp32 where bf16 is emulated."""
+        under the run's autocast: bf16 decoded beam-3 paths 2.2x faster than fp32 at equal text
+        scores on an AMD EPYC Zen 5 (avx512_bf16; bench/decode_precision.py), and `auto` keeps fp32
+        where bf16 is emulated."""
         c = self.config
         texts: list[str] = []
         bar = tqdm(total=len(rows), desc=desc, unit="path", mininterval=5.0, disable=not self.progress)
@@ -391,16 +392,17 @@ class DBTRun(Phase):
         texts = self._decode(paths_dataset(episodes), np.arange(len(episodes)), f"{self.name}:label {prefix}")
         return label_pairs(episodes, texts, prefix)
 
-    def _augmentation_paths(self, capacity: int, epoch: int) -> list[Episode]:
-        """The paths a labeling takes (`DBTConfig.aug_draw`): `aug_paths_per_epoch` of them per
-        epoch it serves, or `capacity` (the synthetic rows those epochs take) when that is 0."""
+    def _augmentation_paths(self, epoch: int, taken: int = 0) -> list[Episode]:
+        """The paths a labeling takes (`DBTConfig.aug_draw`) for the epochs it serves (DBT: one;
+        BT-only: all): `aug_paths_per_epoch` of them an epoch, or, when that is 0, the synthetic
+        rows those epochs take less the `taken` ones other pairs fill."""
         c, s, n = self.config, self.state, len(self.aug_episodes)
         epochs = c.epochs if c.variant == "bt" else 1
         if c.aug_draw == "sample":
             count = c.aug_paths_per_epoch * epochs
             return list(self.aug_episodes) if count == 0 else [
                 self.aug_episodes[i] for i in choose(n, count, [c.seed, epoch, 3])]
-        count = min(n, c.aug_paths_per_epoch * epochs or capacity)
+        count = min(n, c.aug_paths_per_epoch * epochs or max(0, c.synthetic_capacity * epochs - taken))
         rows = stream_rows(n, s.aug_paths_used, count, c.seed * 1000 + 3)
         s.aug_paths_used += count
         return [self.aug_episodes[i] for i in rows]
@@ -427,7 +429,7 @@ class DBTRun(Phase):
             s.gt_pool = [p.to_json() for p in pairs]
             s.aug_pool = []
             if s.aug_enabled:
-                paths = self._augmentation_paths(max(0, c.synthetic_capacity - len(s.gt_pool)), epoch)
+                paths = self._augmentation_paths(epoch, taken=len(s.gt_pool))
                 s.aug_pool = [p.to_json() for p in self._label(paths, "aug")]
             info.update(gt_generated=len(rows), gt_passed=len(passed),
                         gt_spice_mean=f"{np.mean(list(scores.values())):.2f}", aug_labeled=len(s.aug_pool),
@@ -464,7 +466,7 @@ class DBTRun(Phase):
             bar.update(1)
         bar.close()
         s.aug_pool = [p.to_json() for p in self._label(
-            self._augmentation_paths(c.synthetic_capacity * c.epochs, 0), "aug")]
+            self._augmentation_paths(0), "aug")]
         self._record_decodes(0, [p["instruction"] for p in s.aug_pool])
         s.speaker_seconds += time.perf_counter() - tic
         return True
