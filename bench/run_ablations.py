@@ -435,6 +435,14 @@ def _lambda_table(runs: list[Run]) -> list[str]:
     return lines
 
 
+def _aug_labeled(run: Run) -> int:
+    """Augmentation paths a run labeled: each DBT epoch labels afresh (epochs.csv), BT-only once
+    (its epochs.csv repeats that one pool's size every epoch)."""
+    if run.key.variant == "bt":
+        return int(run.epochs[1]["aug_labeled"] or 0) if len(run.epochs) > 1 else 0
+    return sum(int(e["aug_labeled"] or 0) for e in run.epochs[1:])
+
+
 def _share_table(runs: list[Run]) -> list[str]:
     """The synthetic share (`--synthetic-share`) of the variants that train on synthetic pairs:
     what chooses it (val_seen) beside what it gives, and what labeling cost."""
@@ -443,7 +451,7 @@ def _share_table(runs: list[Run]) -> list[str]:
     for variant, fraction, share in sorted({(r.key.variant, r.key.fraction, r.key.share) for r in runs
                                             if r.key.variant in SYNTHETIC}):
         rows = _select(runs, variant=variant, fraction=fraction, share=share)
-        labeled = [sum(int(e["aug_labeled"] or 0) for e in r.epochs[1:]) for r in rows]
+        labeled = [_aug_labeled(r) for r in rows]
         rates = [d["duplicate_rate"] for r in rows
                  for d in r.result.get("synthetic_instructions", {}).get("labelings", [])]
         duplicates = f"{statistics.fmean(rates):.3f}" if rates else "-"
@@ -558,6 +566,12 @@ def _listed(values: list[float]) -> str:
     return " ".join(f"{v:g}" for v in values)
 
 
+def _aggregate_options(argv: tuple[str, ...]) -> list[str]:
+    """The options of a `run` command line that `aggregate` reads too (preset and folders)."""
+    kept = ("--config", "--out", "--records", "--doc")
+    return [token for i, token in enumerate(argv) if token in kept or (i and argv[i - 1] in kept)]
+
+
 def how_to(runs: list[Run], config: str) -> list[str]:
     """The commands of the preset's whole study (`STUDIES`) and its CPU time, estimated from the
     runs measured; nothing for a preset without one."""
@@ -571,9 +585,8 @@ def how_to(runs: list[Run], config: str) -> list[str]:
     lines = ["## How to run the study", "", "```",
              *(f"nohup .venv/bin/python bench/run_ablations.py run {' '.join(argv)} --deadline HH:MM > ablations.log &"
                for argv in STUDIES[config]),
-             f".venv/bin/python bench/run_ablations.py aggregate {' '.join(STUDIES[config][0][:2])}"
-             f"{' ' + ' '.join(STUDY_RECORDS) if config == 'study' else ''}   # after the last run; rerun `run` "
-             "to continue", "```", ""]
+             f".venv/bin/python bench/run_ablations.py aggregate {' '.join(_aggregate_options(STUDIES[config][0]))}"
+             "   # after the last run; rerun `run` to continue", "```", ""]
     sizes = "; ".join(
         f"{len(study.variants)} variants x {len(study.fractions)} fractions x {len(study.seeds)} seeds"
         + (f", plus dbt at lambda {_listed([x for x in study.lams if x != DBT_PRESETS[config].lam])}"

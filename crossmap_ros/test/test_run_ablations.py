@@ -272,6 +272,8 @@ def test_shares_name_command_and_tabulate_only_the_synthetic_variants(tmp_path: 
     assert "--synthetic-share" not in main and main.count("| full CMT (DBT) | 1 |") == 1
     rows = [line for line in shares.splitlines() if line.startswith("| full CMT") or line.startswith("| BT-only")]
     assert [row.split(" | ")[2] for row in rows] == ["0.5", "0.75", "0.5", "0.75"]
+    labeled = {row.split(" | ")[0]: row.split(" | ")[4] for row in rows}  # BT-only labels once, DBT each epoch
+    assert labeled == {f"| {ablations.NAMES['bt']}": "128 ± 0", f"| {ablations.NAMES['dbt']}": "256 ± 0"}
     assert all("--synthetic-share 0.75" in row for row in rows if row.split(" | ")[2] == "0.75")
 
 
