@@ -135,12 +135,26 @@ def test_diagnostics_period_takes_effect(stack, client) -> None:
     from crossmap_ros.nodes.common import DIAGNOSTICS_QOS
 
     arrivals: list[float] = []
-    client.node.create_subscription(DiagnosticArray, "diagnostics",
-                                    lambda _msg: arrivals.append(time.monotonic()), DIAGNOSTICS_QOS)
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        if any(status.name == "crossmap: navigator" for status in msg.status):
+            arrivals.append(time.monotonic())
+
+    client.node.create_subscription(DiagnosticArray, "diagnostics", on_diagnostics, DIAGNOSTICS_QOS)
+    # From a minute to 0.1 s: a new period must start at once, not after the old one ran out.
+    assert all(r.successful for r in set_params(client, f"{NS}/navigator", diagnostics_period_s=60.0))
+    time.sleep(1.5)  # past the 1 s default's next tick, after which even rcl alone waits a minute
     assert all(r.successful for r in set_params(client, f"{NS}/navigator", diagnostics_period_s=0.1))
     start = time.monotonic()
-    time.sleep(2.0)  # at the 1 s default about 2 messages; at 0.1 s about 20
-    assert sum(t > start for t in arrivals) >= 8
+    # Counted, not timed: a loaded machine may delay callbacks, but at the old period ten
+    # messages take 10 minutes, so the median gap tells the two periods apart with a wide margin.
+    deadline = start + 30.0
+    while sum(t > start for t in arrivals) < 11 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    after = [t for t in arrivals if t > start]
+    assert len(after) >= 11, f"{len(after)} navigator diagnostics in 30 s"
+    gaps = sorted(b - a for a, b in zip(after, after[1:]))
+    assert gaps[len(gaps) // 2] < 0.5, gaps
     assert all(r.successful for r in set_params(client, f"{NS}/navigator", diagnostics_period_s=1.0))
 
 

@@ -289,7 +289,7 @@ class Navigator(Node):
             "max_steps": lambda value: setattr(self, "_max_steps", value),
             "service_timeout_s": lambda value: setattr(self, "_service_timeout", value),
             "arrival_timeout_s": lambda value: setattr(self, "_arrival_timeout", value),
-            "diagnostics_period_s": lambda value: setattr(self._diag_timer, "timer_period_ns", value * 1e9),
+            "diagnostics_period_s": self._set_diagnostics_period,
         })
         self._robot_position = Point()  # of the robot's node, from the last edges answer
 
@@ -804,6 +804,11 @@ class Navigator(Node):
             self.get_logger().info(summary)
         self._last_outcome = f"{run.goal_id}: {_REASONS[reason]}: {message}"
         self._publish_diagnostics()
+
+    def _set_diagnostics_period(self, period_s: float) -> None:
+        """A new period starts now: rcl alone would wait out the old one first (up to an hour)."""
+        self._diag_timer.timer_period_ns = round(period_s * 1e9)
+        self._diag_timer.reset()
 
     def _on_timer(self) -> None:
         self._refresh_map_view()
