@@ -48,16 +48,23 @@ GT_PATHS = "dbt_gt"
 """Full DBT with `--speaker-gt-paths` (the CMS keeps learning from reference paths in fine-tuning)."""
 FROZEN_GT_PATHS = "dbt_gt_frozen"
 """Both: the o_a frozen and the CMS also on reference paths."""
-DBT_RECIPES = {"dbt": (True, False), FROZEN: (False, False), GT_PATHS: (True, True), FROZEN_GT_PATHS: (False, True)}
-"""Each DBT variant's (mutual o_a, CMS also on reference paths). `dbt` is the paper's text, whatever
-`crossmap train`'s defaults are: its commands name both switches, so they train what they say."""
+GT_PATHS_CAUSAL = "dbt_gt_causal"
+"""dbt_gt with a CMS trained on generation alone (`--speaker-masks causal`), as the separate
+speaker is: the test of whether the alternating masks are what keeps the CMS behind it."""
+DBT_RECIPES = {"dbt": (True, False, "alternating"), FROZEN: (False, False, "alternating"),
+               GT_PATHS: (True, True, "alternating"), FROZEN_GT_PATHS: (False, True, "alternating"),
+               GT_PATHS_CAUSAL: (True, True, "causal")}
+"""Each DBT variant's (mutual o_a, CMS also on reference paths, CMS masks). `dbt` is the paper's
+text, whatever `crossmap train`'s defaults are: its commands name every switch, so they train what
+they say."""
 ALL_VARIANTS = (*VARIANTS, *(v for v in DBT_RECIPES if v != "dbt"))
 SYNTHETIC = ("bt", *DBT_RECIPES)
 """The variants whose CMT trains on synthetic pairs: only they have a synthetic share."""
 NAMES = {"type1": "CMT-type1 (no DBT, no path masking)", "type2": "CMT-type2 (no DBT)",
          "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)",
          FROZEN: "DBT, o_a frozen (no mutual training)", GT_PATHS: "DBT, CMS also on reference paths",
-         FROZEN_GT_PATHS: "DBT, CMS also on reference paths, o_a frozen"}
+         FROZEN_GT_PATHS: "DBT, CMS also on reference paths, o_a frozen",
+         GT_PATHS_CAUSAL: "DBT, CMS also on reference paths, causal masks only"}
 RECORD_FILES = ("results.json", "run.json", "epochs.csv", "train.csv", "command.txt")
 """What `aggregate` reads of a run (a few KB, no checkpoints): copied to --records, kept in git."""
 SPLITS = ("val_seen", "val_unseen")
@@ -181,8 +188,9 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     if key.share != DBT_PRESETS[args.config].synthetic_share:
         cmd += ["--synthetic-share", f"{key.share:g}"]
     if key.variant in DBT_RECIPES:
-        mutual, gt_paths = DBT_RECIPES[key.variant]
+        mutual, gt_paths, masks = DBT_RECIPES[key.variant]
         cmd += ([] if mutual else ["--frozen-o-a"]) + ["--speaker-gt-paths" if gt_paths else "--no-speaker-gt-paths"]
+        cmd += [] if masks == "alternating" else ["--speaker-masks", masks]
     return cmd
 
 
@@ -286,7 +294,8 @@ def _variant_of(result: dict, config: dict) -> str:
     (a run.json from before a switch existed ran without it, as `DBTConfig.BEFORE_FIELD` says)."""
     if result["variant"] != "dbt":
         return result["variant"]
-    recipe = (config.get("mutual", True) is not False, config.get("speaker_gt_paths", False) is True)
+    recipe = (config.get("mutual", True) is not False, config.get("speaker_gt_paths", False) is True,
+              config.get("speaker_masks", "alternating"))
     return next(v for v, r in DBT_RECIPES.items() if r == recipe)
 
 
@@ -364,6 +373,7 @@ def _text_table(runs: list[Run], lam: float) -> list[str]:
     for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), (FROZEN, "CMS on a frozen o_a (DBT, no mutual training)"),
                     (GT_PATHS, "CMS also on reference paths in fine-tuning (DBT)"),
                     (FROZEN_GT_PATHS, "CMS also on reference paths, on a frozen o_a (DBT)"),
+                    (GT_PATHS_CAUSAL, "CMS also on reference paths, causal masks only (DBT)"),
                     ("bt", "separate speaker (raw path, GT only)")):
         rows = _select(runs, variant=v, lam=lam)
         if not rows:
@@ -402,7 +412,7 @@ def _epoch_table(runs: list[Run]) -> list[str]:
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
              "|" + "---|" * 13]
     cms = {"dbt": "mutual", FROZEN: "frozen", GT_PATHS: "mutual, CMS + reference paths",
-           FROZEN_GT_PATHS: "frozen, CMS + reference paths"}
+           FROZEN_GT_PATHS: "frozen, CMS + reference paths", GT_PATHS_CAUSAL: "mutual, CMS + reference paths, causal"}
     for r in [r for v in cms for r in _select(runs, variant=v)]:
         for e in r.epochs:
             lines.append(f"| {cms[r.key.variant]} | {r.key.fraction:g} | "
@@ -712,9 +722,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--lam-fractions", type=float, nargs="+",
                         help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
-                        help="default: the paper's four; the dbt variants name both switches: " + ", ".join(
+                        help="default: the paper's four; the dbt variants name every switch: " + ", ".join(
                             f"{v}: {'mutual' if m else '--frozen-o-a'}, {'with' if g else 'without'} --speaker-gt-paths"
-                            for v, (m, g) in DBT_RECIPES.items()))
+                            f", {masks} CMS masks" for v, (m, g, masks) in DBT_RECIPES.items()))
     parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
                         help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")

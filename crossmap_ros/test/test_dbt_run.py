@@ -132,6 +132,24 @@ def test_speaker_learns_only_from_rows_that_pass_the_route_filter(world_dir: Pat
     assert run.state.speaker_steps == c.pretrain_updates  # no row passed: no CMS update after pre-training
 
 
+@pytest.mark.parametrize(("masks", "bidirectional_share"), [("alternating", 0.5), ("causal", 0.0)])
+def test_speaker_masks_set_how_many_cms_updates_train_generation(world_dir: Path, tmp_path: Path,
+                                                                 monkeypatch: pytest.MonkeyPatch, masks: str,
+                                                                 bidirectional_share: float) -> None:
+    modes: list[str] = []
+    real_loss = dbt_module.speaker_loss
+
+    def spy(speaker, batch, mode, *args, **kwargs):
+        modes.append(mode)
+        return real_loss(speaker, batch, mode, *args, **kwargs)
+
+    monkeypatch.setattr(dbt_module, "speaker_loss", spy)
+    run = _run(world_dir, tmp_path / "r", lam=101.0, epochs=0, pretrain_updates=4, speaker_masks=masks)
+    assert len(modes) == run.state.speaker_steps == 4
+    assert modes.count("bidirectional") == bidirectional_share * len(modes)
+    assert set(modes) <= {"causal", "bidirectional"}
+
+
 def test_teacher_executed_steps_never_feed_the_speaker(world_dir: Path, tmp_path: Path,
                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     """At teacher_mix 1 every DAgger rollout is the teacher's walk; the CMS must still learn only

@@ -33,8 +33,9 @@ def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, la
     """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
     folder.mkdir(parents=True)
     config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24,
-              "mutual": ablations.DBT_RECIPES.get(variant, (True, False))[0],
-              "speaker_gt_paths": ablations.DBT_RECIPES.get(variant, (True, False))[1]}
+              "mutual": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[0],
+              "speaker_gt_paths": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[1],
+              "speaker_masks": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[2]}
     if fraction is not None:
         config["human_fraction"] = fraction
     if share is not None:
@@ -177,7 +178,7 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     aggregate keeps each run's record files under --records, and rebuilds the same tables from
     them alone once the run folders (checkpoints and all) are gone."""
     args = _args(tmp_path, "--seeds", "0", "1", "--fractions", "0.25", "--variants", "type2", "dbt", "dbt_frozen",
-                 "dbt_gt")
+                 "dbt_gt", "dbt_gt_causal")
     _sweep(tmp_path, args)
     names = [k.name(20.0) for k in ablations.sweep(args)]
     assert names[:3] == ["type2_f0.25_s0", "dbt_f0.25_s0", "dbt_frozen_f0.25_s0"]
@@ -187,6 +188,9 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert "--frozen-o-a" not in paper and paper[-1] == "--no-speaker-gt-paths"  # whatever the CLI's default
     gt = ablations.train_command(ablations.RunKey(0.25, "dbt_gt", 20.0, 1), args)
     assert gt[gt.index("--variant") + 1] == "dbt" and gt[-1] == "--speaker-gt-paths" and "--frozen-o-a" not in gt
+    assert "--speaker-masks" not in gt
+    causal = ablations.train_command(ablations.RunKey(0.25, "dbt_gt_causal", 20.0, 1), args)
+    assert causal[-3:] == ["--speaker-gt-paths", "--speaker-masks", "causal"]
     doc_path = tmp_path / "docs" / "RESULTS_DBT.md"
     ablations.aggregate(args)
     doc = doc_path.read_text()
@@ -197,6 +201,7 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert "DBT, o_a frozen (no mutual training) vs CMT-type2 (no DBT): val_unseen SR difference +0.300" in doc
     assert "| CMS on a frozen o_a (DBT, no mutual training) | 2 |" in doc
     assert "| CMS also on reference paths in fine-tuning (DBT) | 2 |" in doc
+    assert "| CMS also on reference paths, causal masks only (DBT) | 2 |" in doc  # its own row, not dbt_gt's
     assert any(line.startswith("| DBT, CMS also on reference paths | 2 |") and "--speaker-gt-paths" in line
                for line in doc.splitlines())
     assert sum(line.startswith("| mutual, CMS + reference paths | 0.25 |") for line in doc.splitlines()) == 6

@@ -12,7 +12,7 @@ from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.model.decoding import BEAM_SIZE, NO_REPEAT_NGRAM
 from crossmap_ros.train.run_config import RunConfig
-from crossmap_ros.train.speaker.config import SPEAKER_SIZES
+from crossmap_ros.train.speaker.config import MASK_SCHEDULES, SPEAKER_SIZES
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
@@ -73,6 +73,13 @@ class DBTConfig(RunConfig):
     text) only 2-3 of 24 rows an update pass the route filter and the CMS's val SPICE-approx fell
     in fine-tuning, ending at 21.2 +- 6.6 against 25.3 +- 2.6 with the reference paths (10 % of the
     human data, three seeds, docs/RESULTS_DBT.md)."""
+    speaker_masks: str = field(default="alternating", metadata={
+        "flag": "--speaker-masks", "choices": MASK_SCHEDULES,
+        "help": "alternating: causal and bidirectional masks on alternate updates; causal: every update causal "
+                "(default: dbt's CMS alternating; speaker: alternating for cmt_o_a, causal for raw_actions)"})
+    """dbt: the CMS's masks. alternating (the paper's, as VLP/UniLM): causal generation on even
+    updates, bidirectional masked-subword prediction on odd ones, so half its updates train
+    generation; causal: generation every update, as BT-only's separate speaker trains."""
     pretrain_updates: int = 300
     epochs: int = field(default=4, metadata={"flag": "--dbt-epochs"})
     """DBT epochs after pre-training."""
@@ -152,6 +159,8 @@ class DBTConfig(RunConfig):
                              f"choose from {SPEAKER_ROLLOUTS}")
         if not 0.0 <= self.speaker_min_ndtw <= 1.0:
             raise ValueError("need 0 <= speaker_min_ndtw <= 1")
+        if self.speaker_masks not in MASK_SCHEDULES:
+            raise ValueError(f"unknown speaker_masks {self.speaker_masks!r}; choose from {MASK_SCHEDULES}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"unknown precision {self.precision!r}; choose from {PRECISIONS}")
         if not 0.0 < self.human_fraction <= 1.0:

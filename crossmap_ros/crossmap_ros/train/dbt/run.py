@@ -256,7 +256,7 @@ class DBTRun(Phase):
         c, train = self.config, self.data["train"]
 
         def loss() -> torch.Tensor:
-            mode = mode_for(self.state.speaker_steps, True)
+            mode = mode_for(self.state.speaker_steps, c.speaker_masks == "alternating")
             whole = (speaker_batch(self.train_features, rec, train, rows, self.device) for rec, _ in parts)
             batches = [b if keep is None else b.take(torch.from_numpy(keep).to(self.device))
                        for b, (_, keep) in zip(whole, parts)]
