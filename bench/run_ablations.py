@@ -57,6 +57,9 @@ DBT_RECIPES = {"dbt": (True, False, "alternating"), FROZEN: (False, False, "alte
 """Each DBT variant's (mutual o_a, CMS also on reference paths, CMS masks). `dbt` is the paper's
 text, whatever `crossmap train`'s defaults are: its commands name every switch, so they train what
 they say."""
+CMS_RECIPES = {"dbt": "mutual", FROZEN: "frozen", GT_PATHS: "mutual, CMS + reference paths",
+               FROZEN_GT_PATHS: "frozen, CMS + reference paths", GT_PATHS_CAUSAL: "mutual, CMS + reference paths, causal"}
+"""How each DBT variant's CMS trains, in the per-epoch and lambda tables."""
 ALL_VARIANTS = (*VARIANTS, *(v for v in DBT_RECIPES if v != "dbt"))
 SYNTHETIC = ("bt", *DBT_RECIPES)
 """The variants whose CMT trains on synthetic pairs: only they have a synthetic share."""
@@ -411,11 +414,9 @@ def _epoch_table(runs: list[Run]) -> list[str]:
     lines = ["| CMS | fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
              "|" + "---|" * 13]
-    cms = {"dbt": "mutual", FROZEN: "frozen", GT_PATHS: "mutual, CMS + reference paths",
-           FROZEN_GT_PATHS: "frozen, CMS + reference paths", GT_PATHS_CAUSAL: "mutual, CMS + reference paths, causal"}
-    for r in [r for v in cms for r in _select(runs, variant=v)]:
+    for r in [r for v in CMS_RECIPES for r in _select(runs, variant=v)]:
         for e in r.epochs:
-            lines.append(f"| {cms[r.key.variant]} | {r.key.fraction:g} | "
+            lines.append(f"| {CMS_RECIPES[r.key.variant]} | {r.key.fraction:g} | "
                          f"{r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
                          f"{e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
                          f"{e['aug_labeled'] or '-'} | {e['cms_val_seen_SPICE']} | {e['cms_val_unseen_SPICE']} | "
@@ -426,11 +427,11 @@ def _epoch_table(runs: list[Run]) -> list[str]:
 
 def _lambda_table(runs: list[Run]) -> list[str]:
     """Item 4 of issue 12: how many CMS instructions pass SPICE >= lambda, and the SR it gives."""
-    lines = ["| fraction | lambda | seeds | GT instructions generated per run | passed per run | pass rate | "
-             "aug paths labeled per run | val_seen SR | val_unseen SR | command |", "|" + "---|" * 10]
-    groups = sorted({(r.key.fraction, r.key.lam) for r in _select(runs, variant="dbt")})
-    for fraction, lam in groups:
-        rows = _select(runs, variant="dbt", fraction=fraction, lam=lam)
+    lines = ["| CMS | fraction | lambda | seeds | GT instructions generated per run | passed per run | pass rate | "
+             "aug paths labeled per run | val_seen SR | val_unseen SR | command |", "|" + "---|" * 11]
+    groups = {(r.key.variant, r.key.fraction, r.key.lam) for r in runs if r.key.variant in DBT_RECIPES}
+    for variant, fraction, lam in sorted(groups, key=lambda g: (list(DBT_RECIPES).index(g[0]), g[1], g[2])):
+        rows = _select(runs, variant=variant, fraction=fraction, lam=lam)
 
         def total(r: Run, column: str) -> int:
             return sum(int(e[column] or 0) for e in r.epochs)
@@ -438,7 +439,8 @@ def _lambda_table(runs: list[Run]) -> list[str]:
         generated = [total(r, "gt_generated") for r in rows]
         passed = [total(r, "gt_passed") for r in rows]
         rate = f"{sum(passed) / sum(generated):.2f}" if sum(generated) else "-"
-        lines.append(f"| {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | {_stat(passed, 1.0, 0)} | "
+        lines.append(f"| {CMS_RECIPES[variant]} | {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | "
+                     f"{_stat(passed, 1.0, 0)} | "
                      f"{rate} | {_stat([total(r, 'aug_labeled') for r in rows], 1.0, 0)} | "
                      f"{_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | {_stat([r.sr() for r in rows], 1.0, 3)} | "
                      f"{_seed_pattern(rows)} |")
@@ -669,8 +671,8 @@ def aggregate(args: argparse.Namespace) -> int:
         plot_sr_vs_fraction(runs, default, plot)
         doc += ["## SR against the human fraction", "", f"![val_unseen SR against the human fraction]({plot.name})",
                 ""]
-    if _select(runs, variant="dbt"):
-        doc += ["## The lambda filter (full DBT)", "",
+    if any(r.key.variant in DBT_RECIPES for r in runs):
+        doc += ["## The lambda filter (DBT)", "",
                 "GT instructions the CMS generated in DBT step (2) over all epochs of a run, how many passed "
                 "SPICE-approx >= lambda (those train the CMT), and the SR each lambda gives.", "",
                 *_lambda_table(runs), "",
