@@ -124,9 +124,9 @@ def test_aggregate_tables_plot_and_provenance(tmp_path: Path) -> None:
     assert f"{mean:.3f} ± {std:.3f}" in low
     assert "`for S in 0 1; do " in low and "--seed $S" in low and "dbt_f0.1_s$S --resume" in low
     assert "--lam" not in low
-    lam_rows = [line for line in doc.splitlines() if line.startswith("| 0.1 | 0 | 2 |")]
+    lam_rows = [line for line in doc.splitlines() if line.startswith("| mutual | 0.1 | 0 | 2 |")]
     assert len(lam_rows) == 1 and "| 128 ± 0 | 120 ± 0 | 0.94 |" in lam_rows[0] and "--lam 0" in lam_rows[0]
-    assert any(line.startswith("| 0.1 | 20 | 2 | 128 ± 0 | 40 ± 0 | 0.31 |") for line in doc.splitlines())
+    assert any(line.startswith("| mutual | 0.1 | 20 | 2 | 128 ± 0 | 40 ± 0 | 0.31 |") for line in doc.splitlines())
     plot = tmp_path / "docs" / "RESULTS_DBT_sr_vs_fraction.png"
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({plot.name})" in doc
     assert "## How to run the study" in doc
@@ -204,9 +204,10 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert "| CMS also on reference paths, causal masks only (DBT) | 2 |" in doc  # its own row, not dbt_gt's
     assert any(line.startswith("| DBT, CMS also on reference paths | 2 |") and "--speaker-gt-paths" in line
                for line in doc.splitlines())
-    assert sum(line.startswith("| mutual, CMS + reference paths | 0.25 |") for line in doc.splitlines()) == 6
-    assert sum(line.startswith("| frozen | 0.25 | 20 |") for line in doc.splitlines()) == 2 * 3  # seeds x epochs
-    assert "| 0.25 | 20 | 2 |" in doc and "| 0.25 | 20 | 4 |" not in doc  # the lambda table: dbt alone
+    assert sum(line.startswith("| mutual, CMS + reference paths | 0.25 |") for line in doc.splitlines()) == 6 + 1
+    assert sum(line.startswith("| frozen | 0.25 | 20 |") for line in doc.splitlines()) == 2 * 3 + 1  # seeds x epochs, lambda row
+    # the lambda table: a row per DBT recipe, never the recipes' seeds pooled
+    assert "| frozen | 0.25 | 20 | 2 |" in doc and "| mutual | 0.25 | 20 | 2 |" in doc and "| 20 | 4 |" not in doc
     per_seed = next(line for line in doc.splitlines() if line.startswith("| DBT, o_a frozen (no mutual training) | 0."))
     assert per_seed == (f"| DBT, o_a frozen (no mutual training) | {_sr('dbt_frozen', 0.25, 20.0, 0):.3f} | "
                         f"{_sr('dbt_frozen', 0.25, 20.0, 1):.3f} | {mean:.3f} ± 0.007 |")
