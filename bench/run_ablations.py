@@ -51,23 +51,49 @@ FROZEN_GT_PATHS = "dbt_gt_frozen"
 GT_PATHS_CAUSAL = "dbt_gt_causal"
 """dbt_gt with a CMS trained on generation alone (`--speaker-masks causal`), as the separate
 speaker is: the test of whether the alternating masks are what keeps the CMS behind it."""
-DBT_RECIPES = {"dbt": (True, False, "alternating"), FROZEN: (False, False, "alternating"),
-               GT_PATHS: (True, True, "alternating"), FROZEN_GT_PATHS: (False, True, "alternating"),
-               GT_PATHS_CAUSAL: (True, True, "causal")}
-"""Each DBT variant's (mutual o_a, CMS also on reference paths, CMS masks). `dbt` is the paper's
-text, whatever `crossmap train`'s defaults are: its commands name every switch, so they train what
-they say."""
-CMS_RECIPES = {"dbt": "mutual", FROZEN: "frozen", GT_PATHS: "mutual, CMS + reference paths",
-               FROZEN_GT_PATHS: "frozen, CMS + reference paths", GT_PATHS_CAUSAL: "mutual, CMS + reference paths, causal"}
-"""How each DBT variant's CMS trains, in the per-epoch and lambda tables."""
+
+
+@dataclass(frozen=True)
+class DBTRecipe:
+    """One DBT variant: the switches its command names and the labels of its table rows."""
+
+    mutual: bool
+    """the speaker's loss reaches the CMT's o_a (else `--frozen-o-a`)"""
+    gt_paths: bool
+    """`--speaker-gt-paths`: the CMS also learns from reference paths in fine-tuning"""
+    masks: str
+    """`--speaker-masks`: alternating (the paper's) or causal"""
+    name: str
+    """navigation tables"""
+    speaker: str
+    """speaker table"""
+    cms: str
+    """per-epoch and lambda tables: how its CMS trains"""
+
+    @property
+    def switches(self) -> tuple[bool, bool, str]:
+        return self.mutual, self.gt_paths, self.masks
+
+
+DBT_RECIPES = {
+    "dbt": DBTRecipe(True, False, "alternating", "full CMT (DBT)", "CMS (o_a of the CMT, DBT)", "mutual"),
+    FROZEN: DBTRecipe(False, False, "alternating", "DBT, o_a frozen (no mutual training)",
+                      "CMS on a frozen o_a (DBT, no mutual training)", "frozen"),
+    GT_PATHS: DBTRecipe(True, True, "alternating", "DBT, CMS also on reference paths",
+                        "CMS also on reference paths in fine-tuning (DBT)", "mutual, CMS + reference paths"),
+    FROZEN_GT_PATHS: DBTRecipe(False, True, "alternating", "DBT, CMS also on reference paths, o_a frozen",
+                               "CMS also on reference paths, on a frozen o_a (DBT)", "frozen, CMS + reference paths"),
+    GT_PATHS_CAUSAL: DBTRecipe(True, True, "causal", "DBT, CMS also on reference paths, causal masks only",
+                               "CMS also on reference paths, causal masks only (DBT)",
+                               "mutual, CMS + reference paths, causal"),
+}
+"""Every DBT variant of a sweep. `dbt` is the paper's text, whatever `crossmap train`'s defaults
+are: its commands name every switch, so they train what they say."""
 ALL_VARIANTS = (*VARIANTS, *(v for v in DBT_RECIPES if v != "dbt"))
 SYNTHETIC = ("bt", *DBT_RECIPES)
 """The variants whose CMT trains on synthetic pairs: only they have a synthetic share."""
 NAMES = {"type1": "CMT-type1 (no DBT, no path masking)", "type2": "CMT-type2 (no DBT)",
-         "bt": "BT-only (separate speaker, one augmentation)", "dbt": "full CMT (DBT)",
-         FROZEN: "DBT, o_a frozen (no mutual training)", GT_PATHS: "DBT, CMS also on reference paths",
-         FROZEN_GT_PATHS: "DBT, CMS also on reference paths, o_a frozen",
-         GT_PATHS_CAUSAL: "DBT, CMS also on reference paths, causal masks only"}
+         "bt": "BT-only (separate speaker, one augmentation)", **{v: r.name for v, r in DBT_RECIPES.items()}}
 RECORD_FILES = ("results.json", "run.json", "epochs.csv", "train.csv", "command.txt")
 """What `aggregate` reads of a run (a few KB, no checkpoints): copied to --records, kept in git."""
 SPLITS = ("val_seen", "val_unseen")
@@ -191,7 +217,7 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     if key.share != DBT_PRESETS[args.config].synthetic_share:
         cmd += ["--synthetic-share", f"{key.share:g}"]
     if key.variant in DBT_RECIPES:
-        mutual, gt_paths, masks = DBT_RECIPES[key.variant]
+        mutual, gt_paths, masks = DBT_RECIPES[key.variant].switches
         cmd += ([] if mutual else ["--frozen-o-a"]) + ["--speaker-gt-paths" if gt_paths else "--no-speaker-gt-paths"]
         cmd += [] if masks == "alternating" else ["--speaker-masks", masks]
     return cmd
@@ -299,7 +325,7 @@ def _variant_of(result: dict, config: dict) -> str:
         return result["variant"]
     recipe = (config.get("mutual", True) is not False, config.get("speaker_gt_paths", False) is True,
               config.get("speaker_masks", "alternating"))
-    return next(v for v, r in DBT_RECIPES.items() if r == recipe)
+    return next(v for v, r in DBT_RECIPES.items() if r.switches == recipe)
 
 
 def load_runs(args: argparse.Namespace) -> tuple[list[Run], list[Path]]:
@@ -373,11 +399,7 @@ def _text_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| speaker | seeds | speaker updates | "
             + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(TEXT_METRICS))]
-    for v, name in (("dbt", "CMS (o_a of the CMT, DBT)"), (FROZEN, "CMS on a frozen o_a (DBT, no mutual training)"),
-                    (GT_PATHS, "CMS also on reference paths in fine-tuning (DBT)"),
-                    (FROZEN_GT_PATHS, "CMS also on reference paths, on a frozen o_a (DBT)"),
-                    (GT_PATHS_CAUSAL, "CMS also on reference paths, causal masks only (DBT)"),
-                    ("bt", "separate speaker (raw path, GT only)")):
+    for v, name in (*((v, r.speaker) for v, r in DBT_RECIPES.items()), ("bt", "separate speaker (raw path, GT only)")):
         rows = _select(runs, variant=v, lam=lam)
         if not rows:
             continue
@@ -414,9 +436,9 @@ def _epoch_table(runs: list[Run]) -> list[str]:
     lines = ["| CMS | fraction | lambda | seed | epoch | GT paths described | passed SPICE >= lambda | aug labeled | "
              "CMS val_seen SPICE | CMS val_unseen SPICE | aug next epoch | CMT val_seen SR | CMT val_unseen SR |",
              "|" + "---|" * 13]
-    for r in [r for v in CMS_RECIPES for r in _select(runs, variant=v)]:
+    for r in [r for v in DBT_RECIPES for r in _select(runs, variant=v)]:
         for e in r.epochs:
-            lines.append(f"| {CMS_RECIPES[r.key.variant]} | {r.key.fraction:g} | "
+            lines.append(f"| {DBT_RECIPES[r.key.variant].cms} | {r.key.fraction:g} | "
                          f"{r.key.lam:g} | {r.key.seed} | {e['epoch']} | "
                          f"{e['gt_generated'] or '-'} | {e['gt_passed'] or '-'} | "
                          f"{e['aug_labeled'] or '-'} | {e['cms_val_seen_SPICE']} | {e['cms_val_unseen_SPICE']} | "
@@ -439,7 +461,7 @@ def _lambda_table(runs: list[Run]) -> list[str]:
         generated = [total(r, "gt_generated") for r in rows]
         passed = [total(r, "gt_passed") for r in rows]
         rate = f"{sum(passed) / sum(generated):.2f}" if sum(generated) else "-"
-        lines.append(f"| {CMS_RECIPES[variant]} | {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | "
+        lines.append(f"| {DBT_RECIPES[variant].cms} | {fraction:g} | {lam:g} | {len(rows)} | {_stat(generated, 1.0, 0)} | "
                      f"{_stat(passed, 1.0, 0)} | "
                      f"{rate} | {_stat([total(r, 'aug_labeled') for r in rows], 1.0, 0)} | "
                      f"{_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | {_stat([r.sr() for r in rows], 1.0, 3)} | "
@@ -726,7 +748,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
                         help="default: the paper's four; the dbt variants name every switch: " + ", ".join(
                             f"{v}: {'mutual' if m else '--frozen-o-a'}, {'with' if g else 'without'} --speaker-gt-paths"
-                            f", {masks} CMS masks" for v, (m, g, masks) in DBT_RECIPES.items()))
+                            f", {masks} CMS masks" for v, (m, g, masks) in ((v, r.switches) for v, r in DBT_RECIPES.items())))
     parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
                         help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")

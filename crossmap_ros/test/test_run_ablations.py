@@ -32,10 +32,9 @@ def _write_run(folder: Path, variant: str, seed: int, fraction: float | None, la
                passed: int = 5, share: float | None = None) -> None:
     """A finished run folder as DBTRun writes it (fraction None: a run.json from before the field)."""
     folder.mkdir(parents=True)
+    recipe = ablations.DBT_RECIPES.get(variant, ablations.DBT_RECIPES["dbt"])
     config = {"lam": lam, "pretrain_updates": 250, "epochs": 2, "epoch_updates": 40, "batch_size": 24,
-              "mutual": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[0],
-              "speaker_gt_paths": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[1],
-              "speaker_masks": ablations.DBT_RECIPES.get(variant, (True, False, "alternating"))[2]}
+              "mutual": recipe.mutual, "speaker_gt_paths": recipe.gt_paths, "speaker_masks": recipe.masks}
     if fraction is not None:
         config["human_fraction"] = fraction
     if share is not None:
