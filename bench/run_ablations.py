@@ -151,8 +151,8 @@ class RunKey:
 
 def sweep(args: argparse.Namespace) -> list[RunKey]:
     """Seeds outer, then fractions, variants, lambdas: a partial sweep still compares every
-    variant on some seeds. Lambdas other than the preset's run for dbt only, at --lam-fractions;
-    the --shares for the variants that train on synthetic pairs."""
+    variant on some seeds. Lambdas other than the preset's run for the sweep's DBT variants only,
+    at --lam-fractions; the --shares for the variants that train on synthetic pairs."""
     preset = DBT_PRESETS[args.config]
     default, shares = preset.lam, args.shares or [preset.synthetic_share]
     lam_fractions = args.fractions if args.lam_fractions is None else args.lam_fractions
@@ -161,9 +161,9 @@ def sweep(args: argparse.Namespace) -> list[RunKey]:
         for fraction in args.fractions:
             keys += [RunKey(fraction, v, default, seed, share) for v in args.variants
                      for share in (shares if v in SYNTHETIC else [preset.synthetic_share])]
-            if "dbt" in args.variants and fraction in lam_fractions:
-                keys += [RunKey(fraction, "dbt", lam, seed, preset.synthetic_share) for lam in args.lams
-                         if lam != default]
+            if fraction in lam_fractions:
+                keys += [RunKey(fraction, v, lam, seed, preset.synthetic_share) for v in args.variants
+                         if v in DBT_RECIPES for lam in args.lams if lam != default]
     return keys
 
 
@@ -739,7 +739,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--fractions", type=float, nargs="+", default=[1.0],
                         help="shares of the human train instructions (0 < F <= 1; --human-fraction)")
     parser.add_argument("--lams", type=float, nargs="+", default=[],
-                        help="lambdas for the dbt variant besides the preset's (e.g. 0 20 40)")
+                        help="lambdas for the DBT variants besides the preset's (e.g. 0 20 40)")
     parser.add_argument("--shares", type=float, nargs="+", default=[],
                         help="synthetic shares (--synthetic-share) for the variants that train on synthetic pairs "
                              "(default: the preset's); a run at another share than the preset's is named _share<S>")

@@ -94,6 +94,12 @@ def test_sweep_names_and_commands(tmp_path: Path) -> None:
     assert len(lines) == 3 and [line.startswith("# commit ") for line in lines] == [False, True, True]
     assert ablations._command_of(out) == lines[0]
     assert ablations._commits_of(out)[0].removesuffix("+dirty") == ablations.code_version().removesuffix("+dirty")
+    causal = _args(tmp_path, "--config", "study", "--seeds", "1", "--fractions", "0.1", "--variants", "type2",
+                   ablations.GT_PATHS_CAUSAL, "--lams", "20")
+    assert [ablations.run_name(k, "study") for k in ablations.sweep(causal)] == [
+        "type2_f0.1_s1", "dbt_gt_causal_f0.1_s1", "dbt_gt_causal_f0.1_lam20_s1"]
+    cmd = ablations.train_command(ablations.sweep(causal)[-1], causal)
+    assert " ".join(cmd).endswith("--human-fraction 0.1 --lam 20 --speaker-gt-paths --speaker-masks causal")
     with pytest.raises(SystemExit):
         _args(tmp_path, "--fractions", "0")
     with pytest.raises(SystemExit):
