@@ -51,6 +51,8 @@ FROZEN_GT_PATHS = "dbt_gt_frozen"
 GT_PATHS_CAUSAL = "dbt_gt_causal"
 """dbt_gt with a CMS trained on generation alone (`--speaker-masks causal`), as the separate
 speaker is: the test of whether the alternating masks are what keeps the CMS behind it."""
+FROZEN_GT_PATHS_CAUSAL = "dbt_gt_causal_frozen"
+"""dbt_gt_causal with the o_a frozen: the mutual training's share of the causal CMS's recipe."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +88,9 @@ DBT_RECIPES = {
     GT_PATHS_CAUSAL: DBTRecipe(True, True, "causal", "DBT, CMS also on reference paths, causal masks only",
                                "CMS also on reference paths, causal masks only (DBT)",
                                "mutual, CMS + reference paths, causal"),
+    FROZEN_GT_PATHS_CAUSAL: DBTRecipe(False, True, "causal", "DBT, CMS also on reference paths, causal masks only, o_a frozen",
+                                      "CMS also on reference paths, causal masks only, on a frozen o_a (DBT)",
+                                      "frozen, CMS + reference paths, causal"),
 }
 """Every DBT variant of a sweep. `dbt` is the paper's text, whatever `crossmap train`'s defaults
 are: its commands name every switch, so they train what they say."""
@@ -121,13 +126,15 @@ STUDIES = {
     "ablation": [("--config", "ablation", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "1.0",
                   "--lams", "0", "20", "40")],
     "study": [("--config", "study", "--seeds", "0", "1", "2", "--fractions", "0.1", "0.25", "--variants", "type1",
-               "type2", "bt", GT_PATHS, FROZEN_GT_PATHS, *STUDY_RECORDS),
+               "type2", "bt", GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL, "--lams", "20", *STUDY_RECORDS),
               ("--config", "study", "--seeds", "0", "--fractions", "1.0", "--variants", "type1", "type2",
                *STUDY_RECORDS)],
 }
 """The sweeps of each preset's study. ablation: issue 12's, the four variants at three human
-fractions (item 2), dbt at three lambdas (item 4). study: issue 25's, the paper's ablations with
-the CMS on reference paths (the default, measured better) at 10 % and 25 %, and the 100 % ceiling."""
+fractions (item 2), dbt at three lambdas (item 4). study: issue 25's, the paper's ablations at 10 %
+and 25 % and the 100 % ceiling; DBT's CMS also on reference paths (the default, measured better)
+and on causal masks (measured better than the paper's alternating ones: docs/RESULTS_DBT.md), at
+the calibrated lambda and at 20, where its labels flow at this budget."""
 COMMIT_LINE = "# commit "
 """command.txt lines that record the code of a launch (not part of the command)."""
 
@@ -496,20 +503,36 @@ def _share_table(runs: list[Run]) -> list[str]:
     return lines
 
 
+PAPER_ORDERINGS = (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt"), ("dbt", FROZEN),
+                   (FROZEN, "type2"), (GT_PATHS, "type2"), (GT_PATHS, "bt"), (GT_PATHS, FROZEN_GT_PATHS),
+                   (FROZEN_GT_PATHS, "type2"), (GT_PATHS_CAUSAL, "type2"), (GT_PATHS_CAUSAL, "bt"),
+                   (GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL), (FROZEN_GT_PATHS_CAUSAL, "type2"))
+"""(a, b): the paper has a above b (Table 2; mutual training above the frozen o_a)."""
+SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS))
+"""(a, b): this project's switches of the CMS's recipe, a with the switch on; the paper has none."""
+
+
 def _ordering(runs: list[Run], lam: float) -> list[str]:
-    """Measured mean val_unseen SR differences for the paper's orderings (facts, no verdict text)."""
-    def sr(v: str) -> list[float]:
-        return [r.sr() for r in _select(runs, variant=v, lam=lam)]
+    """Measured mean val_unseen SR differences for the paper's orderings and this project's
+    switches (facts, no verdict text), each DBT variant at every lambda it ran at (the other
+    variants have no gate: the preset's)."""
+    def sr(v: str, at: float) -> list[float]:
+        return [r.sr() for r in _select(runs, variant=v, lam=at if v in DBT_RECIPES else lam)]
+
+    def named(v: str, at: float) -> str:
+        return NAMES[v] + ("" if at == lam or v not in DBT_RECIPES else f" at lambda {at:g}")
 
     lines = []
-    for a, b in (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt"), (FROZEN, "type2"),
-                 (FROZEN, "dbt"), (GT_PATHS, "type2"), (GT_PATHS, "dbt"), (FROZEN_GT_PATHS, "type2"),
-                 (FROZEN_GT_PATHS, GT_PATHS)):
-        if sr(a) and sr(b):
-            diff = statistics.fmean(sr(a)) - statistics.fmean(sr(b))
-            holds = "holds" if diff > 0 else "does not hold"
-            lines.append(f"- {NAMES[a]} vs {NAMES[b]}: val_unseen SR difference {diff:+.3f} "
-                         f"(paper: > 0) -> {holds} on the means")
+    for pairs, claim in ((PAPER_ORDERINGS, "paper: > 0"), (SWITCH_TESTS, "the switch; > 0: it helps")):
+        for a, b in pairs:
+            for at in sorted({r.key.lam for r in runs if r.key.variant == a} if a in DBT_RECIPES else {lam}):
+                first, second = sr(a, at), sr(b, at)
+                if first and second:
+                    diff = statistics.fmean(first) - statistics.fmean(second)
+                    holds = "holds" if diff > 0 else "does not hold"
+                    lines.append(f"- {named(a, at)} vs {named(b, at)}: val_unseen SR difference {diff:+.3f} "
+                                 f"({claim}) -> {holds} on the means (seeds {len(first)} / {len(second)}, "
+                                 f"mean ± std {_stat(first, 1.0, 3)} / {_stat(second, 1.0, 3)})")
     return lines
 
 
@@ -684,7 +707,7 @@ def aggregate(args: argparse.Namespace) -> int:
                 f"{human['kept_paths']} paths)" if human else "")
         doc += [f"## Navigation (Table 2), human fraction {fraction:g}{size}", "", *_nav_table(at, default), "",
                 f"val_unseen SR per seed (the same {dbt_cfg.get('final_episodes')} instructions at most for every run):", "", *_seed_table(at, default), "",
-                "Paper orderings, measured:", "", *_ordering(at, default), "",
+                "Paper orderings and this project's CMS switches, measured:", "", *_ordering(at, default), "",
                 f"## Speaker (Table 3), human fraction {fraction:g}: CMS vs a separately trained speaker", "",
                 "BLEU-4 and ROUGE-L x 100, CIDEr as pycocoevalcap (0..10), SPICE-approx on 0..100.", "",
                 *_text_table(at, default), ""]

@@ -129,6 +129,10 @@ def test_aggregate_tables_plot_and_provenance(tmp_path: Path) -> None:
     assert f"{mean:.3f} ± {std:.3f}" in low
     assert "`for S in 0 1; do " in low and "--seed $S" in low and "dbt_f0.1_s$S --resume" in low
     assert "--lam" not in low
+    at_zero = (statistics.fmean(_sr("dbt", 0.1, 0.0, s) for s in (0, 1))
+               - statistics.fmean(_sr("type2", 0.1, 20.0, s) for s in (0, 1)))
+    assert (f"- full CMT (DBT) at lambda 0 vs CMT-type2 (no DBT): val_unseen SR difference {at_zero:+.3f} "
+            "(paper: > 0) -> holds on the means (seeds 2 / 2, mean ± std ") in doc  # DBT at every lambda it ran
     lam_rows = [line for line in doc.splitlines() if line.startswith("| mutual | 0.1 | 0 | 2 |")]
     assert len(lam_rows) == 1 and "| 128 ± 0 | 120 ± 0 | 0.94 |" in lam_rows[0] and "--lam 0" in lam_rows[0]
     assert any(line.startswith("| mutual | 0.1 | 20 | 2 | 128 ± 0 | 40 ± 0 | 0.31 |") for line in doc.splitlines())
@@ -204,6 +208,7 @@ def test_frozen_variant_and_records_outlive_the_run_folders(tmp_path: Path) -> N
     assert len(frozen) == 1 and f"{mean:.3f} ± " in frozen[0] and "--frozen-o-a" in frozen[0]
     assert any(line.startswith("| full CMT (DBT) | 2 |") and "--frozen-o-a" not in line for line in doc.splitlines())
     assert "DBT, o_a frozen (no mutual training) vs CMT-type2 (no DBT): val_unseen SR difference +0.300" in doc
+    assert "- full CMT (DBT) vs DBT, o_a frozen (no mutual training): val_unseen SR difference -0.100 (paper: > 0)" in doc
     assert "| CMS on a frozen o_a (DBT, no mutual training) | 2 |" in doc
     assert "| CMS also on reference paths in fine-tuning (DBT) | 2 |" in doc
     assert "| CMS also on reference paths, causal masks only (DBT) | 2 |" in doc  # its own row, not dbt_gt's
@@ -294,6 +299,6 @@ def test_each_preset_names_its_own_study() -> None:
     lines = ablations.how_to([], "study")
     commands = [line for line in lines if line.startswith("nohup ")]
     assert len(commands) == 2 and all("--config study" in c and "--records docs/dbt_study_runs" in c for c in commands)
-    assert "--fractions 0.1 0.25" in commands[0] and "dbt_gt dbt_gt_frozen" in commands[0]
+    assert "--fractions 0.1 0.25" in commands[0] and "dbt_gt_causal dbt_gt_causal_frozen --lams 20" in commands[0]
     assert "--fractions 1.0 --variants type1 type2" in commands[1]
     assert ablations.how_to([], "tiny") == []
