@@ -52,10 +52,6 @@ def episode_index(world: World) -> dict[PathKey, Episode]:
             for ep in world.split(split)}
 
 
-def with_text(ep: Episode, text: str) -> Episode:
-    return Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
-
-
 def measure(world: World, pool: list[dict[str, Any]], index: dict[PathKey, Episode], scorer: NavigatorScorer,
             paths: int, seed: int, relabel: PathDescriber | None = None) -> dict[str, Any]:
     texts = [p["instruction"] for p in pool]
@@ -63,21 +59,21 @@ def measure(world: World, pool: list[dict[str, Any]], index: dict[PathKey, Episo
     rows = np.sort(np.random.default_rng(seed).choice(len(pool), min(paths, len(pool)), replace=False))
     out: dict[str, Any] = {"labels": len(pool), "identical": identical_outputs(texts)["identical_fraction"],
                            "sampled": len(rows),
-                           "followability": scorer.score([with_text(episodes[i], texts[i]) for i in rows])}
+                           "followability": scorer.score([episodes[i].with_instructions([texts[i]]) for i in rows])}
     human = [i for i in range(len(pool)) if episodes[i].instructions]
     if human:
         keys = [str(i) for i in human]
         out["withheld_human_paths"] = len(human)
         out["text_vs_withheld"] = text_scores({k: texts[i] for k, i in zip(keys, human)},
                                               {k: list(episodes[i].instructions) for k, i in zip(keys, human)})
-        out["followability_on_withheld"] = scorer.score([with_text(episodes[i], texts[i]) for i in human])
+        out["followability_on_withheld"] = scorer.score([episodes[i].with_instructions([texts[i]]) for i in human])
         out["human_followability_on_withheld"] = scorer.score(
-            [with_text(episodes[i], episodes[i].instructions[0]) for i in human])
+            [episodes[i].with_instructions(episodes[i].instructions[:1]) for i in human])
     if relabel is not None:
         sample = [episodes[i] for i in rows]
         fresh = relabel.describe_episodes(world, sample)
         out["relabeled"] = {"identical": identical_outputs(fresh)["identical_fraction"],
-                            "followability": scorer.score([with_text(ep, t) for ep, t in zip(sample, fresh)])}
+                            "followability": scorer.score([ep.with_instructions([t]) for ep, t in zip(sample, fresh)])}
     return out
 
 

@@ -98,14 +98,13 @@ def _describe_split(describer, world, split: str, beam: int, out: Path, batch: i
     """One speaker instruction per path of `split` (same path ids, headings and distances)."""
     from tqdm import tqdm
 
-    from crossmap_ros.world.r2r import Episode, save_r2r
+    from crossmap_ros.world.r2r import save_r2r
 
     episodes = world.split(split)
     texts: list[str] = []
     for start in tqdm(range(0, len(episodes), batch), desc=f"describe {split}", unit="batch", mininterval=5.0):
         texts += describer.describe_episodes(world, episodes[start:start + batch], beam, batch)
-    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
-               for ep, text in zip(episodes, texts)]
+    labeled = [ep.with_instructions([text]) for ep, text in zip(episodes, texts)]
     save_r2r(out, labeled)  # atomic: an interrupted run leaves no torn file
     print(json.dumps({"split": split, "paths": len(labeled), "out": str(out)}))
     return 0

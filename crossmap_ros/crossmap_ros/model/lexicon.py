@@ -145,8 +145,7 @@ def read_episodes(lexicon: Lexicon | None, episodes: Sequence[Episode]) -> list[
     """Copies of `episodes` whose instructions are read as the robot reads them (evaluation)."""
     if lexicon is None:
         return list(episodes)
-    return [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
-                    [lexicon.read(text).text for text in ep.instructions]) for ep in episodes]
+    return [ep.with_instructions([lexicon.read(text).text for text in ep.instructions]) for ep in episodes]
 
 
 def max_edits(letters: int) -> int:

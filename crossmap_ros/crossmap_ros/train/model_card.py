@@ -51,8 +51,7 @@ def speaker_report(world: World, episodes: list[Episode], texts: list[str], fact
     report["walkable"] = walkable_report(world, episodes, texts, facts.rooms, facts.seen)
     report["walkable_human"] = walkable_report(world, episodes, [ep.instructions[0] for ep in episodes],
                                                facts.rooms, facts.seen)
-    labeled = [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance, [text])
-               for ep, text in zip(episodes, texts)]
+    labeled = [ep.with_instructions([text]) for ep, text in zip(episodes, texts)]
     report["followability"] = scorer.score(labeled)
     return report
 

@@ -37,6 +37,10 @@ class Episode:
     instructions: list[str]
     extras: dict[str, Any] = field(default_factory=dict)
 
+    def with_instructions(self, instructions: list[str]) -> Episode:
+        """This path with other instructions (extras dropped: they belonged to the old ones)."""
+        return Episode(self.path_id, self.scan, list(self.path), self.heading, self.distance, instructions)
+
     def to_json(self) -> dict[str, Any]:
         """The R2R JSON object of this episode (extras included)."""
         return {

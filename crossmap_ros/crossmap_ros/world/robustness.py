@@ -42,8 +42,8 @@ def rewritten_episodes(episodes: list[Episode], kind: str, vocabulary: Vocabular
     """Copies of `episodes` whose every instruction went through rewrite `kind` (deterministic);
     `only` limits the synonym swaps to those template phrases (bench/robustness_breakdown.py)."""
     rng = np.random.default_rng([seed, REWRITES.index(kind)])
-    return [Episode(ep.path_id, ep.scan, list(ep.path), ep.heading, ep.distance,
-                    [rewrite(kind, text, vocabulary, rng, only) for text in ep.instructions]) for ep in episodes]
+    return [ep.with_instructions([rewrite(kind, text, vocabulary, rng, only) for text in ep.instructions])
+            for ep in episodes]
 
 
 def write_robustness_world(world: Path, out: Path, split: str = "val_unseen", seed: int = 0) -> dict[str, Path]:
