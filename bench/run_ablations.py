@@ -224,9 +224,10 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     if key.share != DBT_PRESETS[args.config].synthetic_share:
         cmd += ["--synthetic-share", f"{key.share:g}"]
     if key.variant in DBT_RECIPES:
-        mutual, gt_paths, masks = DBT_RECIPES[key.variant].switches
-        cmd += ([] if mutual else ["--frozen-o-a"]) + ["--speaker-gt-paths" if gt_paths else "--no-speaker-gt-paths"]
-        cmd += [] if masks == "alternating" else ["--speaker-masks", masks]
+        recipe = DBT_RECIPES[key.variant]
+        cmd += ([] if recipe.mutual else ["--frozen-o-a"]) + [
+            "--speaker-gt-paths" if recipe.gt_paths else "--no-speaker-gt-paths"]
+        cmd += [] if recipe.masks == "alternating" else ["--speaker-masks", recipe.masks]
     return cmd
 
 
@@ -770,8 +771,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
                         help="default: the paper's four; the dbt variants name every switch: " + ", ".join(
-                            f"{v}: {'mutual' if m else '--frozen-o-a'}, {'with' if g else 'without'} --speaker-gt-paths"
-                            f", {masks} CMS masks" for v, (m, g, masks) in ((v, r.switches) for v, r in DBT_RECIPES.items())))
+                            f"{v}: {'mutual' if r.mutual else '--frozen-o-a'}, "
+                            f"{'with' if r.gt_paths else 'without'} --speaker-gt-paths, {r.masks} CMS masks"
+                            for v, r in DBT_RECIPES.items()))
     parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
                         help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")
