@@ -376,45 +376,61 @@ def _seed_pattern(runs: list[Run]) -> str:
     return " / ".join(f"`for S in {' '.join(ss)}; do {c}; done`" for c, ss in sorted(seeds.items())) or "-"
 
 
+def _named(variant: str, at: float, lam: float, names: dict[str, str] = NAMES) -> str:
+    """A row's label: a DBT variant at a lambda other than the preset's says which."""
+    return names[variant] + ("" if at == lam or variant not in DBT_RECIPES else f" at lambda {at:g}")
+
+
+def _recipe_groups(runs: list[Run], lam: float, variants: tuple[str, ...] = ALL_VARIANTS
+                   ) -> list[tuple[str, float, list[Run]]]:
+    """(variant, lambda, runs) for the rows of the navigation, seed and speaker tables and the
+    plot's lines: every variant, a DBT variant once per lambda it ran at (the preset's first), so a
+    sweep's `--lams` runs are tabulated beside the rest, never pooled with them."""
+    groups = []
+    for v in variants:
+        lams = (sorted({r.key.lam for r in runs if r.key.variant == v}, key=lambda at: (at != lam, at))
+                if v in DBT_RECIPES else [lam])
+        groups += [(v, at, rows) for at in lams if (rows := _select(runs, variant=v, lam=at))]
+    return groups
+
+
 def _nav_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| variant | seeds | " + " | ".join(f"{s} {m}" for s in SPLITS for m in NAV_METRICS)
             + " | minutes | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(NAV_METRICS))]
-    for v in ALL_VARIANTS:
-        rows = _select(runs, variant=v, lam=lam)
-        if not rows:
-            continue
+    for v, at, rows in _recipe_groups(runs, lam):
         cells = [_stat([r.result["navigation"][split][m] for r in rows], 1.0, 2 if m == "NE" else 3)
                  for split in SPLITS for m in NAV_METRICS]
-        lines.append(f"| {NAMES[v]} | {len(rows)} | " + " | ".join(cells)
+        lines.append(f"| {_named(v, at, lam)} | {len(rows)} | " + " | ".join(cells)
                      + f" | {_stat([r.minutes for r in rows], 1.0, 1)} | {_seed_pattern(rows)} |")
     return lines
 
 
 def _seed_table(runs: list[Run], lam: float) -> list[str]:
     """val_unseen SR of each run, a column per seed: what the mean ± std of a row is made of."""
-    seeds = sorted({r.key.seed for r in runs if r.key.lam == lam})
+    seeds = sorted({r.key.seed for r in runs})
     lines = ["| variant | " + " | ".join(f"seed {s}" for s in seeds) + " | mean ± std |", "|" + "---|" * (2 + len(seeds))]
-    for v in ALL_VARIANTS:
-        rows = {r.key.seed: r.sr() for r in _select(runs, variant=v, lam=lam)}
-        if rows:
-            lines.append(f"| {NAMES[v]} | " + " | ".join(f"{rows[s]:.3f}" if s in rows else "-" for s in seeds)
-                         + f" | {_stat(list(rows.values()), 1.0, 3)} |")
+    for v, at, group in _recipe_groups(runs, lam):
+        rows = {r.key.seed: r.sr() for r in group}
+        lines.append(f"| {_named(v, at, lam)} | " + " | ".join(f"{rows[s]:.3f}" if s in rows else "-" for s in seeds)
+                     + f" | {_stat(list(rows.values()), 1.0, 3)} |")
     return lines
+
+
+SPEAKER_NAMES = {**{v: r.speaker for v, r in DBT_RECIPES.items()}, "bt": "separate speaker (raw path, GT only)"}
+"""The speaker table's labels: each DBT variant's CMS and BT-only's separate speaker."""
 
 
 def _text_table(runs: list[Run], lam: float) -> list[str]:
     head = ("| speaker | seeds | speaker updates | "
             + " | ".join(f"{s} {name}" for s in SPLITS for _, name, _ in TEXT_METRICS) + " | command |")
     lines = [head, "|" + "---|" * (4 + len(SPLITS) * len(TEXT_METRICS))]
-    for v, name in (*((v, r.speaker) for v, r in DBT_RECIPES.items()), ("bt", "separate speaker (raw path, GT only)")):
-        rows = _select(runs, variant=v, lam=lam)
-        if not rows:
-            continue
+    for v, at, rows in _recipe_groups(runs, lam, tuple(SPEAKER_NAMES)):
         cells = [_stat([r.result["speaker"][s][key] for r in rows], scale, 2)
                  for s in SPLITS for key, _, scale in TEXT_METRICS]
         updates = _stat([r.result.get("speaker_updates", 0) for r in rows], 1.0, 0)
-        lines.append(f"| {name} | {len(rows)} | {updates} | " + " | ".join(cells) + f" | {_seed_pattern(rows)} |")
+        lines.append(f"| {_named(v, at, lam, SPEAKER_NAMES)} | {len(rows)} | {updates} | " + " | ".join(cells)
+                     + f" | {_seed_pattern(rows)} |")
     return lines
 
 
@@ -520,9 +536,6 @@ def _ordering(runs: list[Run], lam: float) -> list[str]:
     def sr(v: str, at: float) -> list[float]:
         return [r.sr() for r in _select(runs, variant=v, lam=at if v in DBT_RECIPES else lam)]
 
-    def named(v: str, at: float) -> str:
-        return NAMES[v] + ("" if at == lam or v not in DBT_RECIPES else f" at lambda {at:g}")
-
     lines = []
     for pairs, claim in ((PAPER_ORDERINGS, "paper: > 0"), (SWITCH_TESTS, "the switch; > 0: it helps")):
         for a, b in pairs:
@@ -531,7 +544,7 @@ def _ordering(runs: list[Run], lam: float) -> list[str]:
                 if first and second:
                     diff = statistics.fmean(first) - statistics.fmean(second)
                     holds = "holds" if diff > 0 else "does not hold"
-                    lines.append(f"- {named(a, at)} vs {named(b, at)}: val_unseen SR difference {diff:+.3f} "
+                    lines.append(f"- {_named(a, at, lam)} vs {_named(b, at, lam)}: val_unseen SR difference {diff:+.3f} "
                                  f"({claim}) -> {holds} on the means (seeds {len(first)} / {len(second)}, "
                                  f"mean ± std {_stat(first, 1.0, 3)} / {_stat(second, 1.0, 3)})")
     return lines
@@ -544,24 +557,22 @@ def plot_sr_vs_fraction(runs: list[Run], lam: float, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for v in ALL_VARIANTS:
-        fractions = sorted({r.key.fraction for r in _select(runs, variant=v, lam=lam)})
-        if not fractions:
-            continue
-        values = [[r.sr() for r in _select(runs, variant=v, lam=lam, fraction=f)] for f in fractions]
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for v, at, group in _recipe_groups(runs, lam):
+        fractions = sorted({r.key.fraction for r in group})
+        values = [[r.sr() for r in _select(group, fraction=f)] for f in fractions]
         ax.errorbar(fractions, [statistics.fmean(x) for x in values],
                     yerr=[statistics.stdev(x) if len(x) > 1 else 0.0 for x in values],
-                    marker="o", capsize=3, label=NAMES[v])
+                    marker="o", capsize=3, label=_named(v, at, lam))
     ax.set_xscale("log")
     ax.minorticks_off()  # the fractions are the only ticks (a log axis adds unlabeled-looking 2e-1 etc.)
     ticks = sorted({r.key.fraction for r in runs})
     ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.set_xlabel("fraction of the human train instructions")
     ax.set_ylabel("val_unseen SR")
-    ax.set_title(f"SR against human data (mean ± std over seeds, lambda {lam:g})")
+    ax.set_title(f"SR against human data (mean ± std over seeds; lambda {lam:g} unless a line names another)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: the DBT labels are long
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -129,6 +129,13 @@ def test_aggregate_tables_plot_and_provenance(tmp_path: Path) -> None:
     assert f"{mean:.3f} ± {std:.3f}" in low
     assert "`for S in 0 1; do " in low and "--seed $S" in low and "dbt_f0.1_s$S --resume" in low
     assert "--lam" not in low
+    # a sweep's --lams runs are rows of their own in the navigation, seed and speaker tables
+    zero = statistics.fmean(_sr("dbt", 0.1, 0.0, s) for s in (0, 1))
+    nav_zero = [line for line in doc.splitlines() if line.startswith("| full CMT (DBT) at lambda 0 | 2 |")]
+    assert len(nav_zero) == 1 and f"{zero:.3f} ± " in nav_zero[0] and "--lam 0" in nav_zero[0]
+    assert any(line.startswith("| full CMT (DBT) at lambda 0 | ") and line.endswith(f"| {zero:.3f} ± 0.007 |")
+               for line in doc.splitlines())
+    assert sum(line.startswith("| CMS (o_a of the CMT, DBT) at lambda 0 | 2 |") for line in doc.splitlines()) == 1
     at_zero = (statistics.fmean(_sr("dbt", 0.1, 0.0, s) for s in (0, 1))
                - statistics.fmean(_sr("type2", 0.1, 20.0, s) for s in (0, 1)))
     assert (f"- full CMT (DBT) at lambda 0 vs CMT-type2 (no DBT): val_unseen SR difference {at_zero:+.3f} "
