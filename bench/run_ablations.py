@@ -570,11 +570,10 @@ def plot_sr_vs_fraction(runs: list[Run], lam: float, path: Path) -> None:
     ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
     ax.set_xlabel("fraction of the human train instructions")
     ax.set_ylabel("val_unseen SR")
-    ax.set_title(f"SR against human data (mean ± std over seeds; lambda {lam:g} unless a line names another)")
+    ax.set_title(f"mean ± std over seeds; lambda {lam:g} unless a line names another")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # outside: the DBT labels are long
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # "tight": the title and the outside legend fit
     plt.close(fig)
 
 
