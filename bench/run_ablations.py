@@ -37,6 +37,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from scipy import stats
+
 from crossmap_ros.train.dbt.config import DBT_PRESETS, DBTConfig
 
 REPO = Path(__file__).resolve().parents[1]
@@ -529,6 +531,15 @@ SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS))
 """(a, b): this project's switches of the CMS's recipe, a with the switch on; the paper has none."""
 
 
+def _welch(first: list[float], second: list[float]) -> str:
+    """Welch's t-test of two rows' per-seed SRs (unequal variances), where both have a spread:
+    whether a difference on the means is more than the seeds' noise."""
+    if len(first) < 2 or len(second) < 2 or statistics.stdev(first) + statistics.stdev(second) == 0:
+        return ""
+    test = stats.ttest_ind(first, second, equal_var=False)
+    return f"; Welch's t {test.statistic:.2f}, p {test.pvalue:.3f}"
+
+
 def _ordering(runs: list[Run], lam: float) -> list[str]:
     """Measured mean val_unseen SR differences for the paper's orderings and this project's
     switches (facts, no verdict text), each DBT variant at every lambda it ran at (the other
@@ -546,7 +557,8 @@ def _ordering(runs: list[Run], lam: float) -> list[str]:
                     holds = "holds" if diff > 0 else "does not hold"
                     lines.append(f"- {_named(a, at, lam)} vs {_named(b, at, lam)}: val_unseen SR difference {diff:+.3f} "
                                  f"({claim}) -> {holds} on the means (seeds {len(first)} / {len(second)}, "
-                                 f"mean ± std {_stat(first, 1.0, 3)} / {_stat(second, 1.0, 3)})")
+                                 f"mean ± std {_stat(first, 1.0, 3)} / {_stat(second, 1.0, 3)}"
+                                 f"{_welch(first, second)})")
     return lines
 
 

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from scipy import stats
 
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "run_ablations.py"
 _spec = importlib.util.spec_from_file_location("run_ablations", BENCH)
@@ -140,6 +141,9 @@ def test_aggregate_tables_plot_and_provenance(tmp_path: Path) -> None:
                - statistics.fmean(_sr("type2", 0.1, 20.0, s) for s in (0, 1)))
     assert (f"- full CMT (DBT) at lambda 0 vs CMT-type2 (no DBT): val_unseen SR difference {at_zero:+.3f} "
             "(paper: > 0) -> holds on the means (seeds 2 / 2, mean ± std ") in doc  # DBT at every lambda it ran
+    welch = stats.ttest_ind([_sr("dbt", 0.1, 0.0, s) for s in (0, 1)], [_sr("type2", 0.1, 20.0, s) for s in (0, 1)],
+                            equal_var=False)
+    assert f"; Welch's t {welch.statistic:.2f}, p {welch.pvalue:.3f})" in doc
     lam_rows = [line for line in doc.splitlines() if line.startswith("| mutual | 0.1 | 0 | 2 |")]
     assert len(lam_rows) == 1 and "| 128 ± 0 | 120 ± 0 | 0.94 |" in lam_rows[0] and "--lam 0" in lam_rows[0]
     assert any(line.startswith("| mutual | 0.1 | 20 | 2 | 128 ± 0 | 40 ± 0 | 0.31 |") for line in doc.splitlines())
