@@ -55,6 +55,9 @@ GT_PATHS_CAUSAL = "dbt_gt_causal"
 speaker is: the test of whether the alternating masks are what keeps the CMS behind it."""
 FROZEN_GT_PATHS_CAUSAL = "dbt_gt_causal_frozen"
 """dbt_gt_causal with the o_a frozen: the mutual training's share of the causal CMS's recipe."""
+RAW_GT_PATHS_CAUSAL = "dbt_gt_causal_raw"
+"""dbt_gt_causal_frozen with a CMS on the path's raw action tokens (`--speaker-features
+raw_actions`), as the separate speaker reads them: the frozen run beside it differs in o_a alone."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +76,12 @@ class DBTRecipe:
     """speaker table"""
     cms: str
     """per-epoch and lambda tables: how its CMS trains"""
+    features: str = "cmt_o_a"
+    """`--speaker-features`: what the CMS reads, o_a (the paper's) or raw_actions"""
 
     @property
-    def switches(self) -> tuple[bool, bool, str]:
-        return self.mutual, self.gt_paths, self.masks
+    def switches(self) -> tuple[bool, bool, str, str]:
+        return self.mutual, self.gt_paths, self.masks, self.features
 
 
 DBT_RECIPES = {
@@ -93,6 +98,9 @@ DBT_RECIPES = {
     FROZEN_GT_PATHS_CAUSAL: DBTRecipe(False, True, "causal", "DBT, CMS also on reference paths, causal masks only, o_a frozen",
                                       "CMS also on reference paths, causal masks only, on a frozen o_a (DBT)",
                                       "frozen, CMS + reference paths, causal"),
+    RAW_GT_PATHS_CAUSAL: DBTRecipe(False, True, "causal", "DBT, CMS on raw actions, also on reference paths, causal masks only",
+                                   "CMS on raw actions, also on reference paths, causal masks only (DBT)",
+                                   "raw actions, CMS + reference paths, causal", "raw_actions"),
 }
 """Every DBT variant of a sweep. `dbt` is the paper's text, whatever `crossmap train`'s defaults
 are: its commands name every switch, so they train what they say."""
@@ -230,6 +238,7 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
         cmd += ([] if recipe.mutual else ["--frozen-o-a"]) + [
             "--speaker-gt-paths" if recipe.gt_paths else "--no-speaker-gt-paths"]
         cmd += [] if recipe.masks == "alternating" else ["--speaker-masks", recipe.masks]
+        cmd += [] if recipe.features == "cmt_o_a" else ["--speaker-features", recipe.features]
     return cmd
 
 
@@ -334,7 +343,7 @@ def _variant_of(result: dict, config: dict) -> str:
     if result["variant"] != "dbt":
         return result["variant"]
     recipe = (config.get("mutual", True) is not False, config.get("speaker_gt_paths", False) is True,
-              config.get("speaker_masks", "alternating"))
+              config.get("speaker_masks", "alternating"), config.get("speaker_features", "cmt_o_a"))
     return next(v for v, r in DBT_RECIPES.items() if r.switches == recipe)
 
 
@@ -525,9 +534,10 @@ def _share_table(runs: list[Run]) -> list[str]:
 PAPER_ORDERINGS = (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt", "bt"), ("dbt", FROZEN),
                    (FROZEN, "type2"), (GT_PATHS, "type2"), (GT_PATHS, "bt"), (GT_PATHS, FROZEN_GT_PATHS),
                    (FROZEN_GT_PATHS, "type2"), (GT_PATHS_CAUSAL, "type2"), (GT_PATHS_CAUSAL, "bt"),
-                   (GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL), (FROZEN_GT_PATHS_CAUSAL, "type2"))
+                   (GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL), (FROZEN_GT_PATHS_CAUSAL, "type2"),
+                   (RAW_GT_PATHS_CAUSAL, "type2"), (RAW_GT_PATHS_CAUSAL, "bt"))
 """(a, b): the paper has a above b (Table 2; mutual training above the frozen o_a)."""
-SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS))
+SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS), (RAW_GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL))
 """(a, b): this project's switches of the CMS's recipe, a with the switch on; the paper has none."""
 
 

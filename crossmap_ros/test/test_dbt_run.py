@@ -293,14 +293,16 @@ def test_speaker_gt_paths_keep_the_cms_learning_when_no_rollout_passes(world_dir
     assert all(int(r["speaker_rows"]) == c.batch_size and r["speaker_loss"] for r in finetune)
     assert len(fed) == len(finetune) and all(n == len(rows) == c.batch_size for n, rows in fed)
     assert json.loads((tmp_path / "r" / "run.json").read_text())["dbt_config"]["speaker_gt_paths"] is True
-    for variant, flag in (("type2", "--speaker-gt-paths"), ("bt", "--no-speaker-gt-paths")):
-        with pytest.raises(SystemExit, match="--speaker-gt-paths"):
-            main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, flag,
+    for variant, flags in (("type2", ["--speaker-gt-paths"]), ("bt", ["--no-speaker-gt-paths"]),
+                           ("bt", ["--speaker-masks", "causal"]), ("type1", ["--speaker-features", "raw_actions"])):
+        with pytest.raises(SystemExit, match=flags[0].replace("--no-", "--")):
+            main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, *flags,
                   "--world", str(world_dir), "--out", str(tmp_path / variant), "--no-progress"])
 
 
 @pytest.mark.parametrize(("variant", "extra"), [("type1", []), ("type2", []), ("bt", []), ("dbt", []),
-                                              ("dbt", ["--frozen-o-a"]), ("dbt", ["--no-speaker-gt-paths"])])
+                                              ("dbt", ["--frozen-o-a"]), ("dbt", ["--no-speaker-gt-paths"]),
+                                              ("dbt", ["--frozen-o-a", "--speaker-features", "raw_actions"])])
 def test_cli_runs_every_variant(world_dir: Path, tmp_path: Path, variant: str, extra: list[str]) -> None:
     out = tmp_path / variant
     assert main(["train", "--phase", "dbt", "--dbt-config", "tiny", "--variant", variant, *extra,
@@ -316,6 +318,10 @@ def test_cli_runs_every_variant(world_dir: Path, tmp_path: Path, variant: str, e
         assert [int(r["aug_labeled"]) for r in _rows(out / "epochs.csv")[1:]] == [12, 12]
     if variant == "dbt":
         assert results["speaker_updates"] >= 4  # every pre-training update trains the CMS
+        features = "raw_actions" if "raw_actions" in extra else "cmt_o_a"
+        state = json.loads((out / "cmt" / "speaker" / "trainer_state.json").read_text())
+        assert config["speaker_features"] == features and state["features"] == features
+        assert ("cmt_sha256" in state) == (features == "cmt_o_a")  # a raw_actions CMS pairs with any CMT
 
 
 def test_synthetic_share_spreads_the_pool_over_the_epoch(world_dir: Path, tmp_path: Path) -> None:

@@ -101,6 +101,15 @@ def test_sweep_names_and_commands(tmp_path: Path) -> None:
         "type2_f0.1_s1", "dbt_gt_causal_f0.1_s1", "dbt_gt_causal_f0.1_lam20_s1"]
     cmd = ablations.train_command(ablations.sweep(causal)[-1], causal)
     assert " ".join(cmd).endswith("--human-fraction 0.1 --lam 20 --speaker-gt-paths --speaker-masks causal")
+    raw = _args(tmp_path, "--config", "study", "--seeds", "0", "--fractions", "0.1", "--variants",
+                ablations.RAW_GT_PATHS_CAUSAL, "--lams", "20")
+    cmd = ablations.train_command(ablations.sweep(raw)[-1], raw)
+    assert " ".join(cmd).endswith("--lam 20 --frozen-o-a --speaker-gt-paths --speaker-masks causal "
+                                  "--speaker-features raw_actions")
+    config = {"mutual": False, "speaker_gt_paths": True, "speaker_masks": "causal", "speaker_features": "raw_actions"}
+    assert ablations._variant_of({"variant": "dbt"}, config) == ablations.RAW_GT_PATHS_CAUSAL
+    before_field = {k: v for k, v in config.items() if k != "speaker_features"}
+    assert ablations._variant_of({"variant": "dbt"}, before_field) == ablations.FROZEN_GT_PATHS_CAUSAL  # read o_a
     with pytest.raises(SystemExit):
         _args(tmp_path, "--fractions", "0")
     with pytest.raises(SystemExit):

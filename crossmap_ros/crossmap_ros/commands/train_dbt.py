@@ -22,6 +22,11 @@ from crossmap_ros.train.dbt.config import DBTConfig, dbt_preset
 from crossmap_ros.train.run_folder import saved_run
 
 
+CMS_FLAGS = {"--frozen-o-a": "mutual", "--speaker-gt-paths": "speaker_gt_paths", "--speaker-masks": "speaker_masks",
+             "--speaker-features": "speaker_features"}
+"""Flags of DBTConfig fields that only DBT's CMS reads: refused for the other variants."""
+
+
 def run_dbt(args: argparse.Namespace) -> int:
     """Build the config (or reload it on --resume) and run."""
     from crossmap_ros.train.dbt.run import DBTRun
@@ -34,9 +39,10 @@ def run_dbt(args: argparse.Namespace) -> int:
                                           field_flags("dbt"))
     else:
         variant = given.get("variant", "dbt")
-        if variant != "dbt" and (given.get("mutual") is False or "speaker_gt_paths" in given):
-            raise SystemExit(f"crossmap train: --frozen-o-a and --speaker-gt-paths change the CMS of "
-                             f"--variant dbt; --variant {variant} has no CMS")
+        named = [flag for flag, f in CMS_FLAGS.items() if f in given and (f != "mutual" or given[f] is False)]
+        if variant != "dbt" and named:
+            raise SystemExit(f"crossmap train: {', '.join(named)} change the CMS of --variant dbt; "
+                             f"--variant {variant} has no CMS (BT-only's separate speaker reads raw actions, causal masks)")
         config = dbt_preset(args.dbt_config or "small", **given)
     record_history(args.out, changes)
     run = DBTRun(config, args.world, args.out, device=args.device, resume=args.resume,

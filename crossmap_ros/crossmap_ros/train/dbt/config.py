@@ -12,7 +12,7 @@ from crossmap_ros.model.config import PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.model.decoding import BEAM_SIZE, NO_REPEAT_NGRAM
 from crossmap_ros.train.run_config import RunConfig
-from crossmap_ros.train.speaker.config import MASK_SCHEDULES, SPEAKER_SIZES
+from crossmap_ros.train.speaker.config import FEATURES, MASK_SCHEDULES, SPEAKER_SIZES
 
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
@@ -80,6 +80,15 @@ class DBTConfig(RunConfig):
     """dbt: the CMS's masks. alternating (the paper's, as VLP/UniLM): causal generation on even
     updates, bidirectional masked-subword prediction on odd ones, so half its updates train
     generation; causal: generation every update, as BT-only's separate speaker trains."""
+    speaker_features: str = field(default="cmt_o_a", metadata={
+        "flag": "--speaker-features", "choices": FEATURES,
+        "help": "cmt_o_a: the CMS reads the navigator's o_a (dbt: of the CMT it trains with; speaker: of --cmt); "
+                "raw_actions: the path's action tokens, as Speaker-Follower's speaker (default cmt_o_a)"})
+    """dbt: what the CMS reads. cmt_o_a (the paper's): o_a of the CMT in training, with gradient
+    into it when `mutual`. raw_actions: the path's action tokens, as BT-only's separate speaker
+    reads them, while the CMS still trains inside the DBT loop (its CMT's own successes beside the
+    reference paths) and labels as DBT does; nothing of its loss reaches the CMT. The test of
+    whether reading o_a is what puts the CMS's labels below the separate speaker's."""
     pretrain_updates: int = 300
     epochs: int = field(default=4, metadata={"flag": "--dbt-epochs"})
     """DBT epochs after pre-training."""
@@ -159,6 +168,8 @@ class DBTConfig(RunConfig):
                              f"choose from {SPEAKER_ROLLOUTS}")
         if not 0.0 <= self.speaker_min_ndtw <= 1.0:
             raise ValueError("need 0 <= speaker_min_ndtw <= 1")
+        if self.speaker_features not in FEATURES:
+            raise ValueError(f"unknown speaker_features {self.speaker_features!r}; choose from {FEATURES}")
         if self.speaker_masks not in MASK_SCHEDULES:
             raise ValueError(f"unknown speaker_masks {self.speaker_masks!r}; choose from {MASK_SCHEDULES}")
         if self.precision not in PRECISIONS:

@@ -17,6 +17,8 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
              paths (R2R_aug.json and the train paths a subset leaves unlabeled) for the next
              epoch's CMT training: by default the next ones of a stream through the whole set,
              as many as the epoch's batches take (`DBTConfig.aug_paths_per_epoch`, `aug_draw`).
+The CMS reads o_a unless `DBTConfig.speaker_features` is raw_actions (the path's action tokens, as
+BT-only's speaker reads them: the control for what reading o_a costs its labels).
 Synthetic instructions (DBT (2)-(3), BT-only's labels) are decoded as the shipped speaker decodes
 (beam and n-gram blocking of model/decoding.py, `DBTConfig.synthetic_beam`), in batches; the
 share of them that repeat another path's text is logged per epoch. They take at most
@@ -153,10 +155,9 @@ class DBTRun(Phase):
         """What the speaker learns from: o_a with gradient into the CMT when `mutual`."""
         self.speaker: CrossMapSpeaker | None = None
         if c.variant in ("dbt", "bt"):
-            dbt = c.variant == "dbt"
-            self.features = CMTPathFeatures(self.cmt) if dbt else RawPathFeatures()
-            self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual) if dbt else self.features
-            dim = self.cmt_config.hidden if dbt else self.tables.feature_dim + 5
+            self.features = CMTPathFeatures(self.cmt) if self.reads_cmt else RawPathFeatures()
+            self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual) if self.reads_cmt else self.features
+            dim = self.cmt_config.hidden if self.reads_cmt else self.tables.feature_dim + 5
             self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
             self.speaker_opt = c.make_optimizer(self.speaker)
         torch.manual_seed(c.seed * 1000 + 1)
@@ -164,6 +165,12 @@ class DBTRun(Phase):
         self.state = DBTState()
         self.synthetic: InstructionDataset | None = None
         self.eval_rows = {s: choose(len(self.data[s]), c.eval_episodes, [EVAL_SEED, 1]) for s in VAL_SPLITS}
+
+    @property
+    def reads_cmt(self) -> bool:
+        """The speaker reads the CMT's o_a (DBT's CMS unless `speaker_features` is raw_actions;
+        never BT-only's separate speaker, which trains before the CMT)."""
+        return self.config.variant == "dbt" and self.config.speaker_features == "cmt_o_a"
 
     @property
     def human_data(self) -> dict[str, Any]:
@@ -515,8 +522,8 @@ class DBTRun(Phase):
                     f"the human train instructions of {self.world_dir.resolve()} (fraction {c.human_fraction})")
         if self.speaker is not None:
             save_checkpoint(policy / "speaker", self.speaker, trainer_state={
-                "features": "cmt_o_a" if c.variant == "dbt" else "raw_actions", "variant": c.variant,
-                **({"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)} if c.variant == "dbt" else {})})
+                "features": "cmt_o_a" if self.reads_cmt else "raw_actions", "variant": c.variant,
+                **({"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)} if self.reads_cmt else {})})
         rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
         results = {
             "variant": c.variant, "seed": c.seed, "updates": self.counters.update,
