@@ -514,17 +514,19 @@ def _aug_labeled(run: Run) -> int:
 
 def _share_table(runs: list[Run]) -> list[str]:
     """The synthetic share (`--synthetic-share`) of the variants that train on synthetic pairs:
-    what chooses it (val_seen) beside what it gives, and what labeling cost."""
-    lines = ["| variant | fraction | share | seeds | aug paths labeled per run | duplicate share of the labels | "
-             "val_seen SR | val_unseen SR | minutes | command |", "|" + "---|" * 10]
-    for variant, fraction, share in sorted({(r.key.variant, r.key.fraction, r.key.share) for r in runs
-                                            if r.key.variant in SYNTHETIC}):
-        rows = _select(runs, variant=variant, fraction=fraction, share=share)
+    what chooses it (val_seen) beside what it gives, and what labeling cost; a row per variant,
+    fraction, lambda and share (a DBT variant's lambdas are different recipes, never pooled)."""
+    lines = ["| variant | fraction | lambda | share | seeds | aug paths labeled per run | duplicate share of the labels | "
+             "val_seen SR | val_unseen SR | minutes | command |", "|" + "---|" * 11]
+    groups = {(r.key.variant, r.key.fraction, r.key.lam, r.key.share) for r in runs if r.key.variant in SYNTHETIC}
+    for variant, fraction, lam, share in sorted(groups, key=lambda g: (SYNTHETIC.index(g[0]), *g[1:])):
+        rows = _select(runs, variant=variant, fraction=fraction, lam=lam, share=share)
         labeled = [_aug_labeled(r) for r in rows]
         rates = [d["duplicate_rate"] for r in rows
                  for d in r.result.get("synthetic_instructions", {}).get("labelings", [])]
         duplicates = f"{statistics.fmean(rates):.3f}" if rates else "-"
-        lines.append(f"| {NAMES[variant]} | {fraction:g} | {share:g} | {len(rows)} | {_stat(labeled, 1.0, 0)} | "
+        gate = f"{lam:g}" if variant in DBT_RECIPES else "-"
+        lines.append(f"| {NAMES[variant]} | {fraction:g} | {gate} | {share:g} | {len(rows)} | {_stat(labeled, 1.0, 0)} | "
                      f"{duplicates} | {_stat([r.sr('val_seen') for r in rows], 1.0, 3)} | "
                      f"{_stat([r.sr() for r in rows], 1.0, 3)} | {_stat([r.minutes for r in rows], 1.0, 1)} | "
                      f"{_seed_pattern(rows)} |")

@@ -302,15 +302,18 @@ def test_shares_name_command_and_tabulate_only_the_synthetic_variants(tmp_path: 
         cmd = ablations.train_command(key, args)
         _write_run(tmp_path / "ablations" / name, key.variant, key.seed, key.fraction, share=key.share)
         ablations.record_launch(tmp_path / "ablations" / name, cmd)
+    _write_run(tmp_path / "ablations" / "dbt_f0.1_lam0_s0", "dbt", 0, 0.1, lam=0.0)  # another recipe, same share
     ablations.aggregate(args)
     doc = (tmp_path / "docs" / "RESULTS_DBT.md").read_text()
     main, shares = doc.split("## The synthetic share")
     assert "--synthetic-share" not in main and main.count("| full CMT (DBT) | 1 |") == 1
     rows = [line for line in shares.splitlines() if line.startswith("| full CMT") or line.startswith("| BT-only")]
-    assert [row.split(" | ")[2] for row in rows] == ["0.5", "0.75", "0.5", "0.75"]
-    labeled = {row.split(" | ")[0]: row.split(" | ")[4] for row in rows}  # BT-only labels once, DBT each epoch
+    assert [row.split(" | ")[2:4] for row in rows] == [["-", "0.5"], ["-", "0.75"], ["0", "0.5"], ["20", "0.5"],
+                                                       ["20", "0.75"]]
+    assert all(row.split(" | ")[4] == "1" for row in rows)  # one seed each: the lambdas are not pooled
+    labeled = {row.split(" | ")[0]: row.split(" | ")[5] for row in rows}  # BT-only labels once, DBT each epoch
     assert labeled == {f"| {ablations.NAMES['bt']}": "128 ± 0", f"| {ablations.NAMES['dbt']}": "256 ± 0"}
-    assert all("--synthetic-share 0.75" in row for row in rows if row.split(" | ")[2] == "0.75")
+    assert all("--synthetic-share 0.75" in row for row in rows if row.split(" | ")[3] == "0.75")
 
 
 def test_each_preset_names_its_own_study() -> None:
