@@ -83,6 +83,14 @@ class DBTRecipe:
     def switches(self) -> tuple[bool, bool, str, str]:
         return self.mutual, self.gt_paths, self.masks, self.features
 
+    @property
+    def flags(self) -> list[str]:
+        """The `crossmap train` flags that select this recipe's CMS (every switch named or at its default)."""
+        return (([] if self.mutual else ["--frozen-o-a"])
+                + ["--speaker-gt-paths" if self.gt_paths else "--no-speaker-gt-paths"]
+                + ([] if self.masks == "alternating" else ["--speaker-masks", self.masks])
+                + ([] if self.features == "cmt_o_a" else ["--speaker-features", self.features]))
+
 
 DBT_RECIPES = {
     "dbt": DBTRecipe(True, False, "alternating", "full CMT (DBT)", "CMS (o_a of the CMT, DBT)", "mutual"),
@@ -234,11 +242,7 @@ def train_command(key: RunKey, args: argparse.Namespace, out: Path | None = None
     if key.share != DBT_PRESETS[args.config].synthetic_share:
         cmd += ["--synthetic-share", f"{key.share:g}"]
     if key.variant in DBT_RECIPES:
-        recipe = DBT_RECIPES[key.variant]
-        cmd += ([] if recipe.mutual else ["--frozen-o-a"]) + [
-            "--speaker-gt-paths" if recipe.gt_paths else "--no-speaker-gt-paths"]
-        cmd += [] if recipe.masks == "alternating" else ["--speaker-masks", recipe.masks]
-        cmd += [] if recipe.features == "cmt_o_a" else ["--speaker-features", recipe.features]
+        cmd += DBT_RECIPES[key.variant].flags
     return cmd
 
 
@@ -804,10 +808,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--lam-fractions", type=float, nargs="+",
                         help="fractions at which the --lams runs train (default: every --fractions)")
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=ALL_VARIANTS,
-                        help="default: the paper's four; the dbt variants name every switch: " + ", ".join(
-                            f"{v}: {'mutual' if r.mutual else '--frozen-o-a'}, "
-                            f"{'with' if r.gt_paths else 'without'} --speaker-gt-paths, {r.masks} CMS masks"
-                            for v, r in DBT_RECIPES.items()))
+                        help="default: the paper's four; the dbt variants name every switch of their CMS: "
+                        + "; ".join(f"{v}: {' '.join(r.flags)}" for v, r in DBT_RECIPES.items()))
     parser.add_argument("--records", type=Path, default=REPO / "docs" / "dbt_runs",
                         help="where the runs' record files are kept and read by aggregate (in git)")
     parser.add_argument("--parallel", type=int, default=2, help="runs of this sweep at once (<= 2)")

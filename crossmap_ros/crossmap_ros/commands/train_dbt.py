@@ -22,9 +22,8 @@ from crossmap_ros.train.dbt.config import DBTConfig, dbt_preset
 from crossmap_ros.train.run_folder import saved_run
 
 
-CMS_FLAGS = {"--frozen-o-a": "mutual", "--speaker-gt-paths": "speaker_gt_paths", "--speaker-masks": "speaker_masks",
-             "--speaker-features": "speaker_features"}
-"""Flags of DBTConfig fields that only DBT's CMS reads: refused for the other variants."""
+CMS_FIELDS = ("mutual", "speaker_gt_paths", "speaker_masks", "speaker_features")
+"""DBTConfig fields that only DBT's CMS reads: their flags are refused for the other variants."""
 
 
 def run_dbt(args: argparse.Namespace) -> int:
@@ -39,7 +38,7 @@ def run_dbt(args: argparse.Namespace) -> int:
                                           field_flags("dbt"))
     else:
         variant = given.get("variant", "dbt")
-        named = [flag for flag, f in CMS_FLAGS.items() if f in given and (f != "mutual" or given[f] is False)]
+        named = [field_flags("dbt")[f] for f in CMS_FIELDS if f in given]  # mutual: only --frozen-o-a sets it
         if variant != "dbt" and named:
             raise SystemExit(f"crossmap train: {', '.join(named)} change the CMS of --variant dbt; "
                              f"--variant {variant} has no CMS (BT-only's separate speaker reads raw actions, causal masks)")
