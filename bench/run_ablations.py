@@ -58,6 +58,9 @@ FROZEN_GT_PATHS_CAUSAL = "dbt_gt_causal_frozen"
 RAW_GT_PATHS_CAUSAL = "dbt_gt_causal_raw"
 """dbt_gt_causal_frozen with a CMS on the path's raw action tokens (`--speaker-features
 raw_actions`), as the separate speaker reads them: the frozen run beside it differs in o_a alone."""
+INIT_GT_PATHS_CAUSAL = "dbt_gt_causal_init"
+"""dbt_gt_causal_frozen with a CMS on the o_a of the CMT as seeded, never trained
+(`--speaker-features cmt_o_a_init`): o_a that never moves under the CMS, against the frozen run's."""
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,7 @@ class DBTRecipe:
     cms: str
     """per-epoch and lambda tables: how its CMS trains"""
     features: str = "cmt_o_a"
-    """`--speaker-features`: what the CMS reads, o_a (the paper's) or raw_actions"""
+    """`--speaker-features`: what the CMS reads, o_a (the paper's), raw_actions or cmt_o_a_init"""
 
     @property
     def switches(self) -> tuple[bool, bool, str, str]:
@@ -109,6 +112,10 @@ DBT_RECIPES = {
     RAW_GT_PATHS_CAUSAL: DBTRecipe(False, True, "causal", "DBT, CMS on raw actions, also on reference paths, causal masks only",
                                    "CMS on raw actions, also on reference paths, causal masks only (DBT)",
                                    "raw actions, CMS + reference paths, causal", "raw_actions"),
+    INIT_GT_PATHS_CAUSAL: DBTRecipe(False, True, "causal",
+                                    "DBT, CMS on the initial CMT's o_a, also on reference paths, causal masks only",
+                                    "CMS on the never-trained CMT's o_a, also on reference paths, causal masks only (DBT)",
+                                    "initial o_a, CMS + reference paths, causal", "cmt_o_a_init"),
 }
 """Every DBT variant of a sweep. `dbt` is the paper's text, whatever `crossmap train`'s defaults
 are: its commands name every switch, so they train what they say."""
@@ -543,7 +550,8 @@ PAPER_ORDERINGS = (("dbt", "type2"), ("type2", "type1"), ("bt", "type2"), ("dbt"
                    (GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL), (FROZEN_GT_PATHS_CAUSAL, "type2"),
                    (RAW_GT_PATHS_CAUSAL, "type2"), (RAW_GT_PATHS_CAUSAL, "bt"))
 """(a, b): the paper has a above b (Table 2; mutual training above the frozen o_a)."""
-SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS), (RAW_GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL))
+SWITCH_TESTS = ((GT_PATHS, "dbt"), (GT_PATHS_CAUSAL, GT_PATHS), (RAW_GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL),
+                (INIT_GT_PATHS_CAUSAL, FROZEN_GT_PATHS_CAUSAL), (RAW_GT_PATHS_CAUSAL, INIT_GT_PATHS_CAUSAL))
 """(a, b): this project's switches of the CMS's recipe, a with the switch on; the paper has none."""
 
 

@@ -560,3 +560,25 @@ def test_run_json_without_human_fraction_resumes_with_all_human_data() -> None:
     saved = dbt_preset("ablation").to_dict()
     del saved["human_fraction"]
     assert DBTConfig.from_dict(saved).human_fraction == 1.0
+
+
+def test_a_cms_on_the_initial_o_a_reads_a_cmt_no_update_touches(world_dir: Path, tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    """cmt_o_a_init: the CMS reads o_a of the CMT as seeded while the CMT trains; the describer
+    reads the same copy from beside the speaker, export refuses the pair, and mutual is refused."""
+    with pytest.raises(ValueError, match="--frozen-o-a"):
+        dbt_preset("tiny", speaker_features="cmt_o_a_init")
+    run = _run(world_dir, tmp_path / "r", speaker_features="cmt_o_a_init", mutual=False, lam=0.0)
+    seeded = DBTRun(dbt_preset("tiny", speaker_features="cmt_o_a_init", mutual=False), world_dir, tmp_path / "s",
+                    progress=False).cmt.state_dict()
+    kept, trained = run.initial_cmt.state_dict(), run.cmt.state_dict()
+    assert all(torch.equal(kept[k], seeded[k]) for k in seeded)
+    assert any(not torch.equal(kept[k], trained[k]) for k in trained)
+    speaker_dir = tmp_path / "r" / "cmt" / "speaker"
+    state = json.loads((speaker_dir / "trainer_state.json").read_text())
+    assert state["features"] == "cmt_o_a_init" and state["cmt_sha256"] == weights_digest(speaker_dir / "initial_cmt")
+    describer = PathDescriber.from_checkpoints(tmp_path / "r" / "cmt")
+    assert all(torch.equal(describer.cmt.state_dict()[k], seeded[k]) for k in seeded)
+    assert main(["export-model", "--checkpoint", str(tmp_path / "r" / "cmt"), "--speaker", str(speaker_dir),
+                 "--world", str(world_dir), "--out", str(tmp_path / "shipped"), "--command", "test"]) != 0
+    assert "never-trained CMT" in capsys.readouterr().err

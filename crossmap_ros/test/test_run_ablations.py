@@ -108,6 +108,8 @@ def test_sweep_names_and_commands(tmp_path: Path) -> None:
                                   "--speaker-features raw_actions")
     config = {"mutual": False, "speaker_gt_paths": True, "speaker_masks": "causal", "speaker_features": "raw_actions"}
     assert ablations._variant_of({"variant": "dbt"}, config) == ablations.RAW_GT_PATHS_CAUSAL
+    initial = {**config, "speaker_features": "cmt_o_a_init"}
+    assert ablations._variant_of({"variant": "dbt"}, initial) == ablations.INIT_GT_PATHS_CAUSAL
     before_field = {k: v for k, v in config.items() if k != "speaker_features"}
     assert ablations._variant_of({"variant": "dbt"}, before_field) == ablations.FROZEN_GT_PATHS_CAUSAL  # read o_a
     with pytest.raises(SystemExit):

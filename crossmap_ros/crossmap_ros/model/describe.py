@@ -33,7 +33,9 @@ from .policy_loader import load_policy
 from .scene import node_scene
 from .speaker import CrossMapSpeaker
 
-FEATURE_KINDS = ("cmt_o_a", "raw_actions")
+FEATURE_KINDS = ("cmt_o_a", "raw_actions", "cmt_o_a_init")
+INITIAL_CMT_DIR = "initial_cmt"
+"""A cmt_o_a_init speaker's folder keeps the never-trained CMT whose o_a it reads here."""
 UNKNOWN_HEADING = 0.0
 
 
@@ -100,18 +102,21 @@ class PathDescriber:
         # Read and checked whatever the speaker reads: `--checkpoint X` must never pass unread.
         cmt = load_policy(cmt_dir).model
         if kind == "raw_actions":
-            cmt = None
-        else:
-            if not isinstance(cmt, CrossMapTransformer):
-                raise CheckpointError(f"{cmt_dir}: the speaker reads CMT o_a, but this is not a CMT")
-            if cmt.config.hidden != speaker.config.action_dim:
-                raise CheckpointError(f"{speaker_dir}: speaker reads {speaker.config.action_dim}-d o_a, "
-                                      f"CMT {cmt_dir} has hidden {cmt.config.hidden}")
-            expected = state.get("cmt_sha256")
-            if expected and expected != weights_digest(cmt_dir):
-                raise CheckpointError(f"{speaker_dir}: speaker learned the o_a of another CMT "
-                                      f"({state.get('cmt', 'unknown')}), not of {cmt_dir}")
-        return cls(speaker, cmt, device, no_repeat_ngram, length_penalty)
+            return cls(speaker, None, device, no_repeat_ngram, length_penalty)
+        o_a_dir = Path(cmt_dir)
+        if kind == "cmt_o_a_init":  # o_a of the never-trained CMT kept beside the speaker
+            o_a_dir = speaker_dir / INITIAL_CMT_DIR
+            cmt = load_model(o_a_dir)
+        if not isinstance(cmt, CrossMapTransformer):
+            raise CheckpointError(f"{o_a_dir}: the speaker reads CMT o_a, but this is not a CMT")
+        if cmt.config.hidden != speaker.config.action_dim:
+            raise CheckpointError(f"{speaker_dir}: speaker reads {speaker.config.action_dim}-d o_a, "
+                                  f"CMT {o_a_dir} has hidden {cmt.config.hidden}")
+        expected = state.get("cmt_sha256")
+        if expected and expected != weights_digest(o_a_dir):
+            raise CheckpointError(f"{speaker_dir}: speaker learned the o_a of another CMT "
+                                  f"({state.get('cmt', 'unknown')}), not of {o_a_dir}")
+        return cls(speaker, cmt.eval(), device, no_repeat_ngram, length_penalty)
 
     def path_inputs(self, graph: Any, features: Any, path: Sequence[str], heading: float | None = None) -> np.ndarray:
         """What this describer reads of a path: its action tokens (T, F+5), with each node's scene

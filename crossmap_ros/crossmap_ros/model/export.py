@@ -68,7 +68,11 @@ def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float
         raise CheckpointError(f"{speaker_dir}: not a speaker checkpoint")
     speaker_state = dict(load_trainer_state(speaker_dir) or {})
     expected = speaker_state.get("cmt_sha256")
-    reads_cmt = speaker_state.get("features", "cmt_o_a") == "cmt_o_a"  # a raw_actions speaker pairs with any CMT
+    features = speaker_state.get("features", "cmt_o_a")
+    if features == "cmt_o_a_init":
+        raise CheckpointError(f"{speaker_dir}: the speaker reads the o_a of a never-trained CMT (a study "
+                              "control, not a shipped pair); export a speaker on cmt_o_a or raw_actions")
+    reads_cmt = features == "cmt_o_a"  # a raw_actions speaker pairs with any CMT
     if reads_cmt and expected and expected != weights_digest(cmt_dir):
         raise CheckpointError(f"{speaker_dir}: the speaker learned the o_a of another CMT, not of {cmt_dir}")
     cmt_out = write_compact(Path(out) / "cmt", cmt, load_trainer_state(cmt_dir), dtype)

@@ -14,6 +14,10 @@ from crossmap_ros.model.decoding import BEAM_SIZE, NO_REPEAT_NGRAM
 from crossmap_ros.train.run_config import RunConfig
 from crossmap_ros.train.speaker.config import FEATURES, MASK_SCHEDULES, SPEAKER_SIZES
 
+INITIAL_O_A = "cmt_o_a_init"
+"""DBT's CMS on the o_a of its CMT as initialised and never trained: an input that never moves."""
+DBT_FEATURES = (*FEATURES, INITIAL_O_A)
+
 VARIANTS = ("type1", "type2", "bt", "dbt")
 """type1: no DBT, no path masking; type2: no DBT; bt: BT-only; dbt: full CMT (see train/dbt/run.py)."""
 SPEAKER_ROLLOUTS = ("own", "dagger")
@@ -81,14 +85,18 @@ class DBTConfig(RunConfig):
     updates, bidirectional masked-subword prediction on odd ones, so half its updates train
     generation; causal: generation every update, as BT-only's separate speaker trains."""
     speaker_features: str = field(default="cmt_o_a", metadata={
-        "flag": "--speaker-features", "choices": FEATURES,
+        "flag": "--speaker-features", "choices": DBT_FEATURES,
         "help": "cmt_o_a: the CMS reads the navigator's o_a (dbt: of the CMT it trains with; speaker: of --cmt); "
-                "raw_actions: the path's action tokens, as Speaker-Follower's speaker (default cmt_o_a)"})
+                "raw_actions: the path's action tokens, as Speaker-Follower's speaker; cmt_o_a_init (dbt, with "
+                "--frozen-o-a): the o_a of the CMT as initialised, never trained (default cmt_o_a)"})
     """dbt: what the CMS reads. cmt_o_a (the paper's): o_a of the CMT in training, with gradient
     into it when `mutual`. raw_actions: the path's action tokens, as BT-only's separate speaker
     reads them, while the CMS still trains inside the DBT loop (its CMT's own successes beside the
     reference paths) and labels as DBT does; nothing of its loss reaches the CMT. The test of
-    whether reading o_a is what puts the CMS's labels below the separate speaker's."""
+    whether reading o_a is what puts the CMS's labels below the separate speaker's.
+    cmt_o_a_init: o_a of a copy of the CMT as seeded, held fixed while the CMT trains (needs
+    `mutual` False): o_a that never moves under the CMS, against the frozen run's o_a, which
+    the CMT's navigation updates keep changing."""
     pretrain_updates: int = 300
     epochs: int = field(default=4, metadata={"flag": "--dbt-epochs"})
     """DBT epochs after pre-training."""
@@ -168,8 +176,11 @@ class DBTConfig(RunConfig):
                              f"choose from {SPEAKER_ROLLOUTS}")
         if not 0.0 <= self.speaker_min_ndtw <= 1.0:
             raise ValueError("need 0 <= speaker_min_ndtw <= 1")
-        if self.speaker_features not in FEATURES:
-            raise ValueError(f"unknown speaker_features {self.speaker_features!r}; choose from {FEATURES}")
+        if self.speaker_features not in DBT_FEATURES:
+            raise ValueError(f"unknown speaker_features {self.speaker_features!r}; choose from {DBT_FEATURES}")
+        if self.speaker_features == INITIAL_O_A and self.mutual:
+            raise ValueError(f"speaker_features {INITIAL_O_A} reads a CMT copy no loss trains: it needs "
+                             "mutual False (--frozen-o-a)")
         if self.speaker_masks not in MASK_SCHEDULES:
             raise ValueError(f"unknown speaker_masks {self.speaker_masks!r}; choose from {MASK_SCHEDULES}")
         if self.precision not in PRECISIONS:

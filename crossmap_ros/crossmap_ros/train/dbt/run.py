@@ -18,7 +18,8 @@ Variants (Tables 2-3 of the paper), all with the same CMT updates and the same e
              epoch's CMT training: by default the next ones of a stream through the whole set,
              as many as the epoch's batches take (`DBTConfig.aug_paths_per_epoch`, `aug_draw`).
 The CMS reads o_a unless `DBTConfig.speaker_features` is raw_actions (the path's action tokens, as
-BT-only's speaker reads them: the control for what reading o_a costs its labels).
+BT-only's speaker reads them: the control for what reading o_a costs its labels) or cmt_o_a_init
+(o_a of the CMT as seeded, a copy no update touches: o_a that never moves under the CMS).
 Synthetic instructions (DBT (2)-(3), BT-only's labels) are decoded as the shipped speaker decodes
 (beam and n-gram blocking of model/decoding.py, `DBTConfig.synthetic_beam`), in batches; the
 share of them that repeat another path's text is logged per epoch. They take at most
@@ -42,6 +43,7 @@ Output folder:
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -54,11 +56,12 @@ import torch
 from tqdm import tqdm
 
 from crossmap_ros.model.checkpoint import read_json, save_checkpoint, weights_digest
+from crossmap_ros.model.describe import INITIAL_CMT_DIR
 from crossmap_ros.model.speaker import CrossMapSpeaker
 from crossmap_ros.train.checkpointing import save_policy
 from crossmap_ros.train.config import TrainConfig, build_model, model_config
 from crossmap_ros.train.data import InstructionDataset, StepRecord, epoch_batches, stream_rows
-from crossmap_ros.train.dbt.config import DBTConfig
+from crossmap_ros.train.dbt.config import INITIAL_O_A, DBTConfig
 from crossmap_ros.train.driver import LegacyState, Phase, Step
 from crossmap_ros.train.dbt.data import (
     HumanSubset, Synthetic, augmentation_allowed, choose, duplicate_rate, human_subset, label_pairs, labeled_rows,
@@ -154,10 +157,18 @@ class DBTRun(Phase):
         self.train_features: PathFeatures | None = None
         """What the speaker learns from: o_a with gradient into the CMT when `mutual`."""
         self.speaker: CrossMapSpeaker | None = None
+        self.initial_cmt: torch.nn.Module | None = None
+        """The CMT as seeded, held fixed: what a cmt_o_a_init CMS reads (rebuilt alike on resume)."""
         if c.variant in ("dbt", "bt"):
-            self.features = CMTPathFeatures(self.cmt) if self.reads_cmt else RawPathFeatures()
-            self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual) if self.reads_cmt else self.features
-            dim = self.cmt_config.hidden if self.reads_cmt else self.tables.feature_dim + 5
+            if self.speaker_reads == INITIAL_O_A:
+                self.initial_cmt = copy.deepcopy(self.cmt).eval().requires_grad_(False)
+                self.features = self.train_features = CMTPathFeatures(self.initial_cmt)
+            elif self.reads_cmt:
+                self.features = CMTPathFeatures(self.cmt)
+                self.train_features = CMTPathFeatures(self.cmt, trainable=c.mutual)
+            else:
+                self.features = self.train_features = RawPathFeatures()
+            dim = self.tables.feature_dim + 5 if self.speaker_reads == "raw_actions" else self.cmt_config.hidden
             self.speaker = CrossMapSpeaker(speaker_config(c.speaker_size, dim, c.max_steps)).to(self.device)
             self.speaker_opt = c.make_optimizer(self.speaker)
         torch.manual_seed(c.seed * 1000 + 1)
@@ -167,10 +178,15 @@ class DBTRun(Phase):
         self.eval_rows = {s: choose(len(self.data[s]), c.eval_episodes, [EVAL_SEED, 1]) for s in VAL_SPLITS}
 
     @property
+    def speaker_reads(self) -> str:
+        """What the speaker reads: DBT's CMS its `speaker_features`; BT-only's separate speaker,
+        which trains before the CMT, raw actions."""
+        return self.config.speaker_features if self.config.variant == "dbt" else "raw_actions"
+
+    @property
     def reads_cmt(self) -> bool:
-        """The speaker reads the CMT's o_a (DBT's CMS unless `speaker_features` is raw_actions;
-        never BT-only's separate speaker, which trains before the CMT)."""
-        return self.config.variant == "dbt" and self.config.speaker_features == "cmt_o_a"
+        """The speaker reads the o_a of the CMT in training, the one this run exports."""
+        return self.speaker_reads == "cmt_o_a"
 
     @property
     def human_data(self) -> dict[str, Any]:
@@ -521,9 +537,15 @@ class DBTRun(Phase):
                     (item.instruction for item in self.data["train"].items),
                     f"the human train instructions of {self.world_dir.resolve()} (fraction {c.human_fraction})")
         if self.speaker is not None:
+            reads: dict[str, str] = {}
+            if self.reads_cmt:
+                reads = {"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)}
+            elif self.initial_cmt is not None:  # kept beside the speaker: describing needs the same o_a
+                save_checkpoint(policy / "speaker" / INITIAL_CMT_DIR, self.initial_cmt,
+                                trainer_state={"update": 0, "seed": c.seed})
+                reads = {"cmt": INITIAL_CMT_DIR, "cmt_sha256": weights_digest(policy / "speaker" / INITIAL_CMT_DIR)}
             save_checkpoint(policy / "speaker", self.speaker, trainer_state={
-                "features": "cmt_o_a" if self.reads_cmt else "raw_actions", "variant": c.variant,
-                **({"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)} if self.reads_cmt else {})})
+                "features": self.speaker_reads, "variant": c.variant, **reads})
         rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
         results = {
             "variant": c.variant, "seed": c.seed, "updates": self.counters.update,
