@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from crossmap_ros.model.checkpoint import load_model
 from crossmap_ros.model.cmt import CrossMapTransformer
 from crossmap_ros.model.describe import path_action_tokens
 from crossmap_ros.model.hardware import cpu_model_and_flags
-from crossmap_ros.model.policy_loader import load_policy
 from crossmap_ros.world.geometry import EDGE_ANGLE_DIM
 from crossmap_ros.world.r2r import Episode
 from crossmap_ros.world.world import World
@@ -123,7 +123,7 @@ def main() -> None:
           f"R^2 on {len(score_eps)} val_unseen paths; CPU {cpu_model_and_flags()[0]}, one thread")
     print(json.dumps({"features": "raw_actions", **probe(fit_tok, fit_tok, score_tok, score_tok, f)}), flush=True)
     for name, folder in cmts:
-        cmt = load_policy(folder).model
+        cmt = load_model(folder)
         if not isinstance(cmt, CrossMapTransformer):
             raise SystemExit(f"--cmt {name}={folder}: not a CMT checkpoint (it has no o_a)")
         result = probe(o_a_of(cmt, fit_tok), fit_tok, o_a_of(cmt, score_tok), score_tok, f)
