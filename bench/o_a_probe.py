@@ -99,19 +99,21 @@ def probe(fit_inputs: list[np.ndarray], fit_tokens: list[np.ndarray], score_inpu
     return {name: round(ridge_r2(fit[name], score[name]), 3) for name in fit}
 
 
+def named_cmt(text: str) -> tuple[str, Path]:
+    """NAME=CMT_DIR of --cmt (argparse names the option and the value when it is malformed)."""
+    name, sep, folder = text.partition("=")
+    if not (sep and name and folder):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=CMT_DIR")
+    return name, Path(folder)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--world", type=Path, required=True)
-    parser.add_argument("--cmt", action="append", required=True, metavar="NAME=CMT_DIR")
+    parser.add_argument("--cmt", type=named_cmt, action="append", required=True, metavar="NAME=CMT_DIR")
     parser.add_argument("--fit-paths", type=int, default=2000, help="train paths the probes are fitted on")
     parser.add_argument("--seed", type=int, default=0, help="draws the fit paths")
     args = parser.parse_args()
-    cmts = []
-    for spec in args.cmt:
-        name, sep, folder = spec.partition("=")
-        if not (sep and name and folder):
-            raise SystemExit(f"--cmt {spec!r}: expected NAME=CMT_DIR")
-        cmts.append((name, Path(folder)))
     torch.set_num_threads(1)
     world = World.load(args.world)
     train = unique_paths(world.split("train"))
@@ -122,7 +124,7 @@ def main() -> None:
     print(f"# o_a probes on {args.world}: ridge {RIDGE} fitted on {len(fit_eps)} train paths (seed {args.seed}), "
           f"R^2 on {len(score_eps)} val_unseen paths; CPU {cpu_model_and_flags()[0]}, one thread")
     print(json.dumps({"features": "raw_actions", **probe(fit_tok, fit_tok, score_tok, score_tok, f)}), flush=True)
-    for name, folder in cmts:
+    for name, folder in args.cmt:
         cmt = load_model(folder)
         if not isinstance(cmt, CrossMapTransformer):
             raise SystemExit(f"--cmt {name}={folder}: not a CMT checkpoint (it has no o_a)")
