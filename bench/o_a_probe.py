@@ -16,6 +16,10 @@ scored (R^2, pooled over the target's dimensions) on val_unseen paths, other hou
   previous move   the move before's angles, read from o_a(t): what the causal layer carries along
 The raw tokens are probed too (row "raw_actions"): the upper bound of what a speaker on them can
 read of each step, and, for the previous move, a reference for what o_a adds.
+With --moved-to NAME (one of the --cmt names, e.g. a run's final CMT beside its earlier
+checkpoints) each CMT's o_a is also compared with NAME's on the same val_unseen steps: how far the
+speaker's input moved (mean ||o_a - o_a_NAME|| / ||o_a_NAME||) and how much of NAME's o_a a ridge
+read-out of this o_a, fitted on the train paths, gives back (R^2).
 """
 
 from __future__ import annotations
@@ -99,6 +103,12 @@ def probe(fit_inputs: list[np.ndarray], fit_tokens: list[np.ndarray], score_inpu
     return {name: round(ridge_r2(fit[name], score[name]), 3) for name in fit}
 
 
+def moved(inputs: list[np.ndarray], reference: list[np.ndarray]) -> float:
+    """Mean over every path step of ||input - reference|| / ||reference||."""
+    a, b = np.concatenate(inputs), np.concatenate(reference)
+    return float(np.mean(np.linalg.norm(a - b, axis=1) / np.maximum(np.linalg.norm(b, axis=1), 1e-9)))
+
+
 def named_cmt(text: str) -> tuple[str, Path]:
     """NAME=CMT_DIR of --cmt (argparse names the option and the value when it is malformed)."""
     name, sep, folder = text.partition("=")
@@ -113,7 +123,11 @@ def main() -> None:
     parser.add_argument("--cmt", type=named_cmt, action="append", required=True, metavar="NAME=CMT_DIR")
     parser.add_argument("--fit-paths", type=int, default=2000, help="train paths the probes are fitted on")
     parser.add_argument("--seed", type=int, default=0, help="draws the fit paths")
+    parser.add_argument("--moved-to", metavar="NAME", help="also compare each o_a with this --cmt's")
     args = parser.parse_args()
+    names = [name for name, _ in args.cmt]
+    if args.moved_to is not None and args.moved_to not in names:
+        parser.error(f"--moved-to {args.moved_to!r} is none of the --cmt names ({', '.join(names)})")
     torch.set_num_threads(1)
     world = World.load(args.world)
     train = unique_paths(world.split("train"))
@@ -124,11 +138,20 @@ def main() -> None:
     print(f"# o_a probes on {args.world}: ridge {RIDGE} fitted on {len(fit_eps)} train paths (seed {args.seed}), "
           f"R^2 on {len(score_eps)} val_unseen paths; CPU {cpu_model_and_flags()[0]}, one thread")
     print(json.dumps({"features": "raw_actions", **probe(fit_tok, fit_tok, score_tok, score_tok, f)}), flush=True)
+    o_a: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
     for name, folder in args.cmt:
         cmt = load_model(folder)
         if not isinstance(cmt, CrossMapTransformer):
             raise SystemExit(f"--cmt {name}={folder}: not a CMT checkpoint (it has no o_a)")
-        result = probe(o_a_of(cmt, fit_tok), fit_tok, o_a_of(cmt, score_tok), score_tok, f)
+        o_a[name] = o_a_of(cmt, fit_tok), o_a_of(cmt, score_tok)
+    for name, folder in args.cmt:
+        fit_o_a, score_o_a = o_a[name]
+        result = probe(fit_o_a, fit_tok, score_o_a, score_tok, f)
+        if args.moved_to is not None:
+            ref_fit, ref_score = o_a[args.moved_to]
+            result["moved"] = round(moved(score_o_a, ref_score), 3)
+            result["read-out R^2"] = round(ridge_r2((np.concatenate(fit_o_a), np.concatenate(ref_fit)),
+                                                    (np.concatenate(score_o_a), np.concatenate(ref_score))), 3)
         print(json.dumps({"features": "o_a", "cmt": name, "folder": str(folder), **result}), flush=True)
 
 

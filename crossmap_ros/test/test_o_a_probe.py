@@ -50,3 +50,9 @@ def test_raw_tokens_hold_their_own_move_and_o_a_has_a_row_per_step(world: World)
     o_a = o_a_probe.o_a_of(cmt, tokens)
     assert [a.shape for a in o_a] == [(len(t), 16) for t in tokens]
     assert set(o_a_probe.probe(o_a, tokens, o_a, tokens, f)) == set(result)
+
+
+def test_moved_is_zero_for_the_same_input_and_the_relative_distance_otherwise() -> None:
+    a = [np.array([[3.0, 4.0], [1.0, 0.0]])]
+    assert o_a_probe.moved(a, a) == 0.0
+    assert o_a_probe.moved([np.array([[3.0, 4.0], [1.0, 1.0]])], a) == pytest.approx(0.5)  # (0 + 1) / 2
