@@ -44,7 +44,7 @@ def test_raw_tokens_hold_their_own_move_and_o_a_has_a_row_per_step(world: World)
     tokens = o_a_probe.path_tokens(world, paths)
     f = world.features.feature_dim
     result = o_a_probe.probe(tokens, tokens, tokens, tokens, f)
-    assert result["move angles"] == 1.0 and result["turn side"] == 1.0
+    assert result["move angles"] > 0.99 and result["turn side"] > 0.99  # the ridge shrinks a little
     cmt = CrossMapTransformer(CMTConfig(view_dim=f, hidden=16, heads=2, ff_dim=32, max_actions=20, vocab_size=120,
                                         word_dim=16, pretrained_words=False))
     o_a = o_a_probe.o_a_of(cmt, tokens)
