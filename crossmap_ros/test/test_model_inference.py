@@ -25,7 +25,9 @@ def policy(tmp_path_factory: pytest.TempPathFactory) -> NavigationPolicy:
     model = CrossMapTransformer(tiny_config(vocab_size=30522, word_dim=16, max_actions=4))
     torch.nn.init.normal_(model.stop, std=0.001)  # make an early STOP unlikely
     path = save_checkpoint(Path(tmp_path_factory.mktemp("ckpt")), model)
-    return NavigationPolicy.from_checkpoint(path)
+    # fp32: the tests compare with the fp32 teacher-forced model; `auto` would pick bf16 wherever a
+    # bf16 step happens to time faster (a loaded bf16 CPU does), and the comparison would not fit
+    return NavigationPolicy.from_checkpoint(path, precision="fp32")
 
 
 def _edges(rng: np.random.Generator, n: int, step: int) -> list[CandidateEdge]:
