@@ -15,6 +15,9 @@ MINILM_DIM = 384
 MAX_TOKENS = 42  # 40 subwords + CLS + SEP(EOS)
 COMPUTE_PRECISIONS = ("fp32", "bf16", "fp16")  # what the matrix products run in; weights stay fp32
 PRECISIONS = ("auto", *COMPUTE_PRECISIONS)  # what a user asks for (model/precision.py resolves auto)
+INITIAL_O_A = "cmt_o_a_init"
+"""Speaker features: the o_a of a CMT as seeded and never trained (DBT's control of an input that
+never moves; the speaker keeps that CMT beside it, model/describe.py)."""
 MINILM_POSITIONS = 512  # MiniLM's position embeddings: the longest instruction it can start from
 
 T = TypeVar("T", bound="_JsonConfig")

@@ -26,6 +26,7 @@ import torch
 from ..world.geometry import EDGE_ANGLE_DIM, candidate_angle_features_batch, view_indices
 from .checkpoint import CheckpointError, load_model, load_trainer_state, weights_digest
 from .cmt import CrossMapTransformer
+from .config import INITIAL_O_A
 from .decoding import BEAM_SIZE, LENGTH_PENALTY, NO_REPEAT_NGRAM
 from .instruction_text import readable_instruction
 from .language import InstructionTokenizer
@@ -33,7 +34,7 @@ from .policy_loader import load_policy
 from .scene import node_scene
 from .speaker import CrossMapSpeaker
 
-FEATURE_KINDS = ("cmt_o_a", "raw_actions", "cmt_o_a_init")
+FEATURE_KINDS = ("cmt_o_a", "raw_actions", INITIAL_O_A)
 INITIAL_CMT_DIR = "initial_cmt"
 """A cmt_o_a_init speaker's folder keeps the never-trained CMT whose o_a it reads here."""
 UNKNOWN_HEADING = 0.0
@@ -104,7 +105,7 @@ class PathDescriber:
         if kind == "raw_actions":
             return cls(speaker, None, device, no_repeat_ngram, length_penalty)
         o_a_dir = Path(cmt_dir)
-        if kind == "cmt_o_a_init":  # o_a of the never-trained CMT kept beside the speaker
+        if kind == INITIAL_O_A:  # o_a of the never-trained CMT kept beside the speaker
             o_a_dir = speaker_dir / INITIAL_CMT_DIR
             cmt = load_model(o_a_dir)
         if not isinstance(cmt, CrossMapTransformer):
@@ -116,7 +117,7 @@ class PathDescriber:
         if expected and expected != weights_digest(o_a_dir):
             raise CheckpointError(f"{speaker_dir}: speaker learned the o_a of another CMT "
                                   f"({state.get('cmt', 'unknown')}), not of {o_a_dir}")
-        return cls(speaker, cmt.eval(), device, no_repeat_ngram, length_penalty)
+        return cls(speaker, cmt, device, no_repeat_ngram, length_penalty)
 
     def path_inputs(self, graph: Any, features: Any, path: Sequence[str], heading: float | None = None) -> np.ndarray:
         """What this describer reads of a path: its action tokens (T, F+5), with each node's scene

@@ -22,6 +22,7 @@ from torch import nn
 from .checkpoint import CheckpointError, load_model, load_trainer_state, save_checkpoint, weights_digest
 from .cmt import CrossMapTransformer
 from .compact import compact_state
+from .config import INITIAL_O_A
 from .lexicon import LEXICON_FILE
 from .onnx_step import export_step_file
 from .speaker import CrossMapSpeaker
@@ -69,7 +70,7 @@ def export_pair(cmt_dir: Path, speaker_dir: Path, out: Path, dtype: str = "float
     speaker_state = dict(load_trainer_state(speaker_dir) or {})
     expected = speaker_state.get("cmt_sha256")
     features = speaker_state.get("features", "cmt_o_a")
-    if features == "cmt_o_a_init":
+    if features == INITIAL_O_A:
         raise CheckpointError(f"{speaker_dir}: the speaker reads the o_a of a never-trained CMT (a study "
                               "control, not a shipped pair); export a speaker on cmt_o_a or raw_actions")
     reads_cmt = features == "cmt_o_a"  # a raw_actions speaker pairs with any CMT

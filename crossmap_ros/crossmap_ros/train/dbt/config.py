@@ -8,14 +8,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from crossmap_ros.eval.success import SUCCESS_DISTANCE
-from crossmap_ros.model.config import PRECISIONS
+from crossmap_ros.model.config import INITIAL_O_A, PRECISIONS
 from crossmap_ros.model.contract import MAX_STEPS
 from crossmap_ros.model.decoding import BEAM_SIZE, NO_REPEAT_NGRAM
 from crossmap_ros.train.run_config import RunConfig
 from crossmap_ros.train.speaker.config import FEATURES, MASK_SCHEDULES, SPEAKER_SIZES
 
-INITIAL_O_A = "cmt_o_a_init"
-"""DBT's CMS on the o_a of its CMT as initialised and never trained: an input that never moves."""
 DBT_FEATURES = (*FEATURES, INITIAL_O_A)
 
 VARIANTS = ("type1", "type2", "bt", "dbt")

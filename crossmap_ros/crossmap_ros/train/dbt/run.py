@@ -541,9 +541,9 @@ class DBTRun(Phase):
             if self.reads_cmt:
                 reads = {"cmt": str(policy.resolve()), "cmt_sha256": weights_digest(policy)}
             elif self.initial_cmt is not None:  # kept beside the speaker: describing needs the same o_a
-                save_checkpoint(policy / "speaker" / INITIAL_CMT_DIR, self.initial_cmt,
-                                trainer_state={"update": 0, "seed": c.seed})
-                reads = {"cmt": INITIAL_CMT_DIR, "cmt_sha256": weights_digest(policy / "speaker" / INITIAL_CMT_DIR)}
+                initial = save_checkpoint(policy / "speaker" / INITIAL_CMT_DIR, self.initial_cmt,
+                                          trainer_state={"update": 0, "seed": c.seed})
+                reads = {"cmt": INITIAL_CMT_DIR, "cmt_sha256": weights_digest(initial)}
             save_checkpoint(policy / "speaker", self.speaker, trainer_state={
                 "features": self.speaker_reads, "variant": c.variant, **reads})
         rows = {sp: choose(len(self.data[sp]), c.final_episodes, [EVAL_SEED, 2]) for sp in VAL_SPLITS}
